@@ -1,0 +1,1 @@
+"""One module per `roguesim` sub-command; each defines `add_parser(subparsers)` and `run(args)`."""
