@@ -4,5 +4,27 @@ Knows nothing of any simulator; everything needed to train and evaluate on traje
 """
 
 from predictor.errors import PredictorError
+from predictor.mnn import (
+    MNNParams,
+    MNNState,
+    mnn_forecast,
+    mnn_prime,
+    mnn_rollout,
+    mnn_step,
+)
+from predictor.tracks import Track
+from predictor.weights_io import load_weights, packaged_weights, save_weights
 
-__all__ = ["PredictorError"]
+__all__ = [
+    "MNNParams",
+    "MNNState",
+    "PredictorError",
+    "load_weights",
+    "mnn_forecast",
+    "mnn_prime",
+    "mnn_rollout",
+    "mnn_step",
+    "packaged_weights",
+    "save_weights",
+    "Track",
+]

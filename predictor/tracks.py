@@ -1,0 +1,60 @@
+"""The trajectory container: one vehicle's positions at a fixed time step, in the road frame.
+
+Frame: x along the road (direction of travel), y across it, metres (highway-env's frame; for
+NGSIM, x = Local_Y and y = Local_X). `key` is a unique provenance id such as
+"us101-dev.csv:veh=123:part=0"; `meta["vehicle"]` names the physical vehicle the track belongs to
+(several tracks may share it), which is what train/test splits group by.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from predictor.errors import PredictorError
+
+
+@dataclass(eq=False)
+class Track:
+    """One vehicle's trajectory: positions (T, 2) in metres sampled every dt seconds from t0."""
+
+    key: str
+    positions: np.ndarray
+    dt: float
+    t0: float = 0.0
+    meta: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        pos = np.asarray(self.positions, dtype=np.float64)
+        if pos.ndim != 2 or pos.shape[1] != 2:
+            raise PredictorError(f"track {self.key}: positions shape {pos.shape}, expected (T, 2)")
+        if not np.all(np.isfinite(pos)):
+            raise PredictorError(f"track {self.key}: positions contain a non-finite value")
+        dt = float(self.dt)
+        if not np.isfinite(dt) or dt <= 0.0:
+            raise PredictorError(f"track {self.key}: dt = {self.dt!r}, expected > 0")
+        self.positions, self.dt, self.t0 = pos, dt, float(self.t0)
+        self.meta = dict(self.meta)
+
+    def __len__(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def vehicle(self) -> str:
+        """The physical vehicle this track belongs to (split unit); defaults to the key."""
+        return str(self.meta.get("vehicle", self.key))
+
+    @property
+    def times(self) -> np.ndarray:
+        """Sample times in seconds, shape (T,)."""
+        return self.t0 + self.dt * np.arange(len(self))
+
+    @property
+    def duration(self) -> float:
+        """Seconds from the first to the last sample."""
+        return self.dt * max(len(self) - 1, 0)
+
+    def differences(self) -> np.ndarray:
+        """Differential samples u_t = p_t - p_{t-1}, shape (T-1, 2) (paper eq. 1)."""
+        return np.diff(self.positions, axis=0)
