@@ -9,8 +9,10 @@ and the hidden activation is the scaled tanh g(z) = a * tanh(z / a) (unit slope 
 There are no biases. Parameters (`MNNParams`) are immutable and separate from the memory state
 (`MNNState`, one row per vehicle), so one trained network runs any number of vehicles at once.
 
-The network works in normalised units: u_norm = (u - norm_mean) / norm_scale per axis (identity
-when normalisation is off: mean 0, scale 1). `mnn_step` and `mnn_rollout` take and return metres.
+The network works in normalised units: u_norm = u / norm_scale per axis (scale 1 when
+normalisation is off). There is deliberately no offset: a bias-free network then keeps zero as the
+state it settles to on zero input, and a vehicle at rest predicts rest. `mnn_step` and
+`mnn_rollout` take and return metres.
 """
 
 from __future__ import annotations
@@ -25,11 +27,6 @@ import numpy as np
 from predictor.errors import PredictorError
 
 N_IO = 2  # inputs and outputs: the (x, y) position difference
-
-# The zero-input warm-up ("run on zero input until it settles") stops when no state value moves
-# by more than this, or after this many steps.
-_SETTLE_TOL = 1e-13
-_SETTLE_MAX_STEPS = 100_000
 
 
 def _frozen(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -53,7 +50,6 @@ class MNNParams:
     alpha_L: np.ndarray  # (2,)
     beta: np.ndarray  # (2,) output memory -> its own output neuron
     a: float  # activation range of the hidden tanh, in normalised units
-    norm_mean: np.ndarray = field(default_factory=lambda: np.zeros(N_IO))  # (2,) metres
     norm_scale: np.ndarray = field(default_factory=lambda: np.ones(N_IO))  # (2,) metres
     dt: float = 0.05  # seconds per sample of the data the network was trained on
     settings: dict = field(default_factory=dict)  # training settings (see predictor.train)
@@ -67,7 +63,7 @@ class MNNParams:
         shapes = {
             "W_i": (N_IO, H), "F_i": (N_IO, H), "W_h": (H, N_IO), "F_h": (H, N_IO),
             "alpha_i": (N_IO,), "alpha_h": (H,), "alpha_L": (N_IO,), "beta": (N_IO,),
-            "norm_mean": (N_IO,), "norm_scale": (N_IO,),
+            "norm_scale": (N_IO,),
         }
         for name, shape in shapes.items():
             arr = _frozen(getattr(self, name), name, shape)
@@ -114,7 +110,6 @@ class MNNParams:
         *,
         seed: int = 0,
         init_scale: float = 0.1,
-        norm_mean: Sequence[float] = (0.0, 0.0),
         norm_scale: Sequence[float] = (1.0, 1.0),
         dt: float = 0.05,
         settings: dict | None = None,
@@ -132,8 +127,7 @@ class MNNParams:
         return cls(
             W_i=draw((N_IO, H)), F_i=draw((N_IO, H)), W_h=draw((H, N_IO)), F_h=draw((H, N_IO)),
             alpha_i=np.zeros(N_IO), alpha_h=np.zeros(H), alpha_L=np.zeros(N_IO),
-            beta=np.zeros(N_IO), a=a, norm_mean=np.asarray(norm_mean, float),
-            norm_scale=np.asarray(norm_scale, float), dt=dt,
+            beta=np.zeros(N_IO), a=a, norm_scale=np.asarray(norm_scale, float), dt=dt,
             settings=dict(settings or {}), provenance=dict(provenance or {}),
         )
 
@@ -143,35 +137,23 @@ class MNNParams:
 
     def normalise(self, u: np.ndarray) -> np.ndarray:
         """Metres -> the network's units."""
-        return (np.asarray(u, dtype=np.float64) - self.norm_mean) / self.norm_scale
+        return np.asarray(u, dtype=np.float64) / self.norm_scale
 
     def denormalise(self, u: np.ndarray) -> np.ndarray:
         """The network's units -> metres."""
-        return np.asarray(u) * self.norm_scale + self.norm_mean
+        return np.asarray(u) * self.norm_scale
 
     def new_state(self, n: int) -> "MNNState":
-        """n fresh memory states, each settled on zero (raw) input as the paper prescribes."""
+        """n fresh memory states, settled on zero input as the paper prescribes.
+
+        Without biases (and without a normalisation offset) the all-zero state is exactly where
+        the network settles on zero input, so the paper's zero-input warm-up ends there.
+        """
         if int(n) < 0:
             raise PredictorError(f"new_state: n = {n!r}, expected >= 0")
-        return MNNState(np.repeat(self._settled_row[None, :], int(n), axis=0))
+        return MNNState(np.zeros((int(n), self.state_size)))
 
     # ---- cached derived quantities -------------------------------------------------------
-
-    @cached_property
-    def _settled_row(self) -> np.ndarray:
-        # Without biases a zero state stays zero on zero input; with a normalisation offset a zero
-        # raw input is a non-zero normalised one, so iterate until the state settles.
-        state = MNNState(np.zeros((1, self.state_size)))
-        x0 = self.normalise(np.zeros((1, N_IO)))
-        if np.any(x0 != 0.0):
-            for _ in range(_SETTLE_MAX_STEPS):
-                before = state.data.copy()
-                _step_normalised(self, state, x0)
-                if np.max(np.abs(state.data - before)) <= _SETTLE_TOL:
-                    break
-        row = state.data[0].copy()
-        row.setflags(write=False)
-        return row
 
     @cached_property
     def _fused(self) -> dict[str, np.ndarray]:
@@ -331,7 +313,6 @@ def mnn_rollout(params: MNNParams, state: MNNState, steps: int) -> np.ndarray:
         s[:, nl] += hidden @ W_h
         out[:, k] = s[:, nl]
     out *= params.norm_scale
-    out += params.norm_mean
     return out
 
 

@@ -1,7 +1,7 @@
 """Versioned weights files (.npz, no pickles): every parameter, sizes, units, settings, provenance.
 
 Layout (format "roguesim-mnn", version 1): float64 arrays W_i, F_i, W_h, F_h, alpha_i, alpha_h,
-alpha_L, beta, norm_mean, norm_scale; scalars a, dt, hidden_size, format_version; string
+alpha_L, beta, norm_scale; scalars a, dt, hidden_size, format_version; string
 entries format and meta (JSON with "settings" and "provenance").
 """
 
@@ -23,8 +23,7 @@ FORMAT_VERSION = 1
 DEFAULT_WEIGHTS = "synthetic"
 WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 
-_ARRAYS = ("W_i", "F_i", "W_h", "F_h", "alpha_i", "alpha_h", "alpha_L", "beta",
-           "norm_mean", "norm_scale")
+_ARRAYS = ("W_i", "F_i", "W_h", "F_h", "alpha_i", "alpha_h", "alpha_L", "beta", "norm_scale")
 
 
 def packaged_weights() -> list[str]:
@@ -120,7 +119,7 @@ def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
         raise PredictorError(f"{where}: hidden_size {H}, expected >= 1")
     shapes = {"W_i": (N_IO, H), "F_i": (N_IO, H), "W_h": (H, N_IO), "F_h": (H, N_IO),
               "alpha_i": (N_IO,), "alpha_h": (H,), "alpha_L": (N_IO,), "beta": (N_IO,),
-              "norm_mean": (N_IO,), "norm_scale": (N_IO,)}
+              "norm_scale": (N_IO,)}
     arrays = {}
     for name, shape in shapes.items():
         if name not in data:
