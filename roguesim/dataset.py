@@ -625,6 +625,8 @@ def episode_tracks(table: pa.Table, info: EpisodeInfo, rogue_only: bool = True) 
             dt=dt,
             t0=float(time[piece[0]]),
             meta={
+                # The split unit: every part of one vehicle's trajectory stays on one side.
+                "vehicle": track_key(info.index, info.seed, v),
                 "source": str(info.data_file),
                 "episode": info.index,
                 "seed": info.seed,
