@@ -1,0 +1,180 @@
+"""MP4 (H.264) and GIF writing through imageio-ffmpeg's ffmpeg, encoding while frames are drawn.
+
+ffmpeg runs in its own process and a background thread feeds its pipe, so drawing the next frame
+overlaps with encoding the previous ones (a pipe write blocks whenever ffmpeg falls behind; the
+queue absorbs that). The file is written under a temporary name next to the target and renamed
+into place only when ffmpeg has finished successfully, so a reader never sees half a video.
+"""
+
+from __future__ import annotations
+
+import os
+import queue
+import subprocess
+import tempfile
+import threading
+import uuid
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+
+from roguesim.errors import RoguesimError
+
+FORMATS = {".mp4": "mp4", ".gif": "gif"}
+_STOP = object()
+
+
+def video_format(path: str | os.PathLike[str]) -> str:
+    """'mp4' or 'gif' from a file name; any other extension is bad input."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in FORMATS:
+        raise RoguesimError(f"{path}: unsupported video extension {suffix!r}; use .mp4 or .gif")
+    return FORMATS[suffix]
+
+
+def ffmpeg_command(width: int, height: int, fps: float, fmt: str, out: str, crf: int, preset: str) -> list[str]:
+    """The ffmpeg command line that reads raw RGB frames on stdin and writes `out`."""
+    import imageio_ffmpeg
+
+    cmd = [
+        imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-y", "-v", "error",
+        "-f", "rawvideo", "-vcodec", "rawvideo", "-pix_fmt", "rgb24",
+        "-s", f"{width}x{height}", "-r", f"{fps:g}", "-i", "-", "-an",
+    ]
+    if fmt == "mp4":
+        # yuv420p plays everywhere; +faststart puts the index first so browsers stream it.
+        cmd += [
+            "-vcodec", "libx264", "-preset", preset, "-crf", str(crf), "-pix_fmt", "yuv420p",
+            "-movflags", "+faststart", "-f", "mp4",
+        ]
+    else:
+        # One palette per frame keeps memory flat (a whole-clip palette buffers every frame).
+        cmd += [
+            "-filter_complex",
+            "split[a][b];[a]palettegen=stats_mode=single:reserve_transparent=0[p];[b][p]paletteuse=new=1:dither=none",
+            "-loop", "0", "-f", "gif",
+        ]
+    return cmd + [out]
+
+
+class VideoWriter:
+    """Writes RGB frames (bytes or (H, W, 3) uint8 arrays) to an MP4 or GIF file."""
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        width: int,
+        height: int,
+        fps: float = 20.0,
+        crf: int = 23,
+        preset: str = "veryfast",
+        queue_frames: int = 32,
+    ) -> None:
+        self.path = Path(path)
+        self.fmt = video_format(self.path)
+        if self.fmt == "mp4" and (width % 2 or height % 2):
+            raise RoguesimError(f"frame size {width}x{height}: MP4 (yuv420p) needs even width and height")
+        if not fps > 0:
+            raise RoguesimError(f"fps {fps}: must be positive")
+        self.width, self.height, self.fps = width, height, fps
+        self.frame_bytes = width * height * 3
+        self.frames_written = 0
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RoguesimError(f"{self.path.parent}: cannot create output directory ({exc.strerror})") from exc
+        # ffmpeg creates the temporary file itself, so it gets the usual permissions (umask).
+        self._tmp = self.path.with_name(f".{self.path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.partial{self.path.suffix}")
+        self._log = tempfile.TemporaryFile()
+        cmd = ffmpeg_command(width, height, fps, self.fmt, str(self._tmp), crf, preset)
+        self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log)
+        self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_frames)
+        self._error: BaseException | None = None
+        self._closed = False
+        self._thread = threading.Thread(target=self._feed, name="roguesim-video", daemon=True)
+        self._thread.start()
+
+    def _feed(self) -> None:
+        """Background thread: move queued frames into ffmpeg's pipe (the write releases the GIL)."""
+        assert self._proc.stdin is not None
+        while True:
+            item = self._queue.get()
+            if item is _STOP:
+                break
+            if self._error is not None:
+                continue  # keep draining so the producer never blocks on a dead encoder
+            try:
+                self._proc.stdin.write(item)  # type: ignore[arg-type]
+            except (BrokenPipeError, OSError) as exc:
+                self._error = exc
+        try:
+            self._proc.stdin.close()
+        except OSError:
+            pass
+
+    def write(self, frame: bytes | np.ndarray) -> None:
+        """Queue one frame; raises if the encoder has failed."""
+        if self._closed:
+            raise RoguesimError(f"{self.path}: writer already closed")
+        if self._error is not None:
+            raise RoguesimError(f"{self.path}: ffmpeg failed: {self._ffmpeg_message()}")
+        if isinstance(frame, np.ndarray):
+            if frame.shape != (self.height, self.width, 3) or frame.dtype != np.uint8:
+                raise RoguesimError(
+                    f"frame shape {frame.shape} {frame.dtype}: expected ({self.height}, {self.width}, 3) uint8"
+                )
+            frame = np.ascontiguousarray(frame).tobytes()
+        elif len(frame) != self.frame_bytes:
+            raise RoguesimError(f"frame of {len(frame)} bytes: expected {self.frame_bytes} ({self.width}x{self.height} RGB)")
+        self._queue.put(frame)
+        self.frames_written += 1
+
+    def _ffmpeg_message(self) -> str:
+        self._log.seek(0)
+        text = self._log.read().decode(errors="replace").strip().splitlines()
+        return text[-1] if text else "no message"
+
+    def close(self) -> Path:
+        """Finish encoding and move the file into place; returns its path."""
+        if self._closed:
+            return self.path
+        self._closed = True
+        self._queue.put(_STOP)
+        self._thread.join()
+        rc = self._proc.wait()
+        try:
+            if rc != 0 or self._error is not None:
+                raise RoguesimError(f"{self.path}: ffmpeg exited with status {rc}: {self._ffmpeg_message()}")
+            if self.frames_written == 0:
+                raise RoguesimError(f"{self.path}: no frames written")
+            os.replace(self._tmp, self.path)
+        except BaseException:
+            self._tmp.unlink(missing_ok=True)
+            raise
+        finally:
+            self._log.close()
+        return self.path
+
+    def abort(self) -> None:
+        """Stop ffmpeg and delete the partial file; the target path is left untouched."""
+        if self._closed:
+            return
+        self._closed = True
+        self._proc.kill()
+        self._queue.put(_STOP)
+        self._thread.join()
+        self._proc.wait()
+        self._tmp.unlink(missing_ok=True)
+        self._log.close()
+
+    def __enter__(self) -> VideoWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        if exc_type is None:
+            self.close()
+        else:
+            self.abort()

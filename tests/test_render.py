@@ -1,0 +1,166 @@
+"""Frame drawing: pixel conversion, the cached road, overlays near rogue cars, actual tracks."""
+
+from __future__ import annotations
+
+import numpy as np
+import pygame
+import pytest
+from highway_env.road.graphics import RoadGraphics, WorldSurface
+from highway_env.road.road import Road, RoadNetwork
+
+from roguesim.errors import RoguesimError
+from roguesim.render import (
+    KIND_EGO,
+    KIND_NORMAL,
+    KIND_ROGUE,
+    FrameRenderer,
+    FrameState,
+    RenderSettings,
+    TrackStore,
+    _RoadBackground,
+    actual_tracks,
+    as_image,
+    frame_is_blank,
+    world_to_pixels,
+)
+
+
+@pytest.fixture(scope="module")
+def road() -> Road:
+    return Road(RoadNetwork.straight_road_network(4))
+
+
+def scene(t: float = 3.0) -> FrameState:
+    """Ego at x=200 in lane 1, a normal car, and a rogue car 40 m ahead in lane 3 with a look-ahead."""
+    positions = np.array([[200.0, 4.0], [215.0, 0.0], [240.0, 12.0]])
+    pred = positions[2] + np.stack([np.arange(1, 101) * 1.5, -0.02 * np.arange(1, 101)], axis=1)
+    return FrameState(
+        time=t,
+        ids=np.array([0, 7, 9]),
+        positions=positions,
+        headings=np.zeros(3),
+        lengths=np.full(3, 5.0),
+        widths=np.full(3, 2.0),
+        kinds=np.array([KIND_EGO, KIND_NORMAL, KIND_ROGUE], np.int8),
+        crashed=np.zeros(3, bool),
+        pred_ids=np.array([9]),
+        pred_positions=pred[None],
+        rmse={1.0: 0.4, 5.0: 2.5},
+    )
+
+
+def greenish(img: np.ndarray) -> np.ndarray:
+    g = img.astype(int)
+    return (g[..., 1] > g[..., 0] + 80) & (g[..., 1] > g[..., 2] + 80)
+
+
+def reddish(img: np.ndarray) -> np.ndarray:
+    g = img.astype(int)
+    return (g[..., 0] > g[..., 1] + 80) & (g[..., 0] > g[..., 2] + 80)
+
+
+def test_world_to_pixels_truncates_like_pos2pix():
+    surf = WorldSurface((100, 50), 0, pygame.Surface((100, 50)))
+    surf.origin = np.array([12.34, -5.6])
+    surf.scaling = 5.5
+    pts = np.random.default_rng(1).uniform(-40, 60, size=(500, 2))
+    expected = np.array([surf.pos2pix(x, y) for x, y in pts])
+    assert np.array_equal(world_to_pixels(pts, surf.origin, surf.scaling), expected)
+
+
+@pytest.mark.parametrize("ox, oy", [(148.7, -28.7), (5732.7, 2.6), (6565.5, -8.3), (-10.0, -20.0)])
+def test_cached_road_matches_highway_env_within_a_pixel(road, ox, oy):
+    size = (640, 200)
+    ours = WorldSurface(size, 0, pygame.Surface(size))
+    stock = WorldSurface(size, 0, pygame.Surface(size))
+    background = _RoadBackground(road, ours)
+    assert background.tile is not None
+    ours.origin = stock.origin = np.array([ox, oy])
+    background.draw(ours)
+    RoadGraphics.display(road, stock)
+    a = pygame.surfarray.array3d(ours).astype(int)
+    b = pygame.surfarray.array3d(stock).astype(int)
+    # Every pixel equals the stock pixel or one of its neighbours (rounding of the tile offset).
+    matched = np.zeros(a.shape[:2], bool)
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            matched |= (a == np.roll(b, (dx, dy), axis=(0, 1))).all(-1)
+    assert matched.mean() > 0.999
+    assert (a == 255).all(-1).any()  # white lane lines are there
+
+
+def test_frame_shows_road_vehicles_and_overlays_near_the_rogue_car(road):
+    settings = RenderSettings(width=960, height=160, scaling=3.0)  # the whole 150 m look-ahead fits
+    renderer = FrameRenderer(road, settings)
+    frame = scene()
+    tracks = TrackStore(120)
+    for k in range(120):  # the rogue car's actual path: straight ahead at 1.4 m per step
+        tracks.add(k, np.array([9]), np.array([[240.0 + 1.4 * (k - 10), 12.0]]))
+    actual = actual_tracks(tracks, frame, 10, 100, future=True)
+    img = as_image(renderer.draw(frame, frame.position_of(0), actual), settings)
+    assert img.shape == (160, 960, 3)
+    assert not frame_is_blank(img)
+    rx, ry = world_to_pixels(frame.positions[2], renderer.surface.origin, settings.scaling)
+    # Ahead of the rogue car (not on it, not behind it): green look-ahead and red actual dots.
+    ahead = img[ry - 8 : ry + 8, rx + 12 : rx + 200]
+    assert greenish(ahead).sum() > 50
+    assert reddish(ahead).sum() > 30
+    behind = img[ry - 8 : ry + 8, max(rx - 200, 0) : rx - 12]
+    assert greenish(behind).sum() == 0 and reddish(behind).sum() == 0
+    # The look-ahead fades toward road grey with the horizon: brightest green near the car.
+    g = img[..., 1].astype(int) - img[..., 0].astype(int)
+    near = g[ry - 4 : ry + 4, rx + 10 : rx + 40].max()
+    far = g[ry - 10 : ry + 4, rx + 390 : rx + 440].max()
+    assert near > far > 0
+
+
+def test_overlays_can_be_switched_off(road):
+    settings = RenderSettings(width=640, height=160, lookahead=False, actual=False, hud=False)
+    renderer = FrameRenderer(road, settings)
+    frame = scene()
+    img = as_image(renderer.draw(frame, frame.position_of(0)), settings)
+    # Only the ego car is green (stock ego colour); it sits at 0.3 of the width.
+    ys, xs = np.nonzero(greenish(img))
+    assert xs.size and xs.max() < 0.3 * 640 + 20
+
+
+def test_hud_text_is_drawn(road):
+    frame = scene()
+    with_hud = FrameRenderer(road, RenderSettings(width=640, height=160))
+    without = FrameRenderer(road, RenderSettings(width=640, height=160, hud=False))
+    a = np.frombuffer(with_hud.draw(frame, frame.position_of(0)), np.uint8).reshape(160, 640, 3)
+    b = np.frombuffer(without.draw(frame, frame.position_of(0)), np.uint8).reshape(160, 640, 3)
+    top = (a[:20] != b[:20]).any(-1)
+    assert top.sum() > 200  # text and its box in the top band
+    assert (a[20:] == b[20:]).all(-1).mean() > 0.9
+
+
+def test_camera_follows_a_chosen_vehicle_and_holds_the_road_still(road):
+    settings = RenderSettings(width=640, height=160)
+    renderer = FrameRenderer(road, settings)
+    frame = scene()
+    o_ego = renderer.camera_origin(frame.position_of(0)).copy()
+    o_rogue = renderer.camera_origin(frame.position_of(9)).copy()
+    assert o_rogue[0] - o_ego[0] == pytest.approx(40.0)
+    assert o_rogue[1] == o_ego[1]  # the 4-lane road fits, so the camera does not move sideways
+
+
+def test_track_store_future_and_past_stop_where_the_vehicle_is_absent():
+    tracks = TrackStore(10)
+    for k in range(2, 7):
+        tracks.add(k, np.array([5]), np.array([[float(k), 0.0]]))
+    assert tracks.future(5, 3, 100)[:, 0].tolist() == [3, 4, 5, 6]
+    assert tracks.past(5, 4, 100)[:, 0].tolist() == [4, 3, 2]
+    assert tracks.future(5, 8, 5).shape == (0, 2)
+    assert tracks.future(99, 0, 5).shape == (0, 2)
+
+
+@pytest.mark.parametrize("kwargs", [{"width": 8}, {"height": 99999}, {"scaling": 0.0}])
+def test_bad_settings_raise_roguesim_error(kwargs):
+    with pytest.raises(RoguesimError):
+        RenderSettings(**kwargs)
+
+
+def test_blank_frame_detection():
+    assert frame_is_blank(bytes(30))
+    assert not frame_is_blank(bytes([0, 0, 0, 9, 9, 9]))
