@@ -144,10 +144,10 @@ class VideoWriter:
         self._thread.join()
         rc = self._proc.wait()
         try:
-            if rc != 0 or self._error is not None:
-                raise RoguesimError(f"{self.path}: ffmpeg exited with status {rc}: {self._ffmpeg_message()}")
             if self.frames_written == 0:
                 raise RoguesimError(f"{self.path}: no frames written")
+            if rc != 0 or self._error is not None:
+                raise RoguesimError(f"{self.path}: ffmpeg exited with status {rc}: {self._ffmpeg_message()}")
             os.replace(self._tmp, self.path)
         except BaseException:
             self._tmp.unlink(missing_ok=True)
