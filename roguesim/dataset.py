@@ -503,7 +503,7 @@ def validate_table(table: pa.Table, source: str, dt: float | None = None, episod
         bad = ~np.isfinite(values)
         if bad.any():
             row = _first_bad_row(bad)
-            raise RoguesimError(f"{source}: column {name!r} row {row + 1}: value {values[row]!r} is not finite")
+            raise RoguesimError(f"{source}: column {name!r} row {row + 1}: value {float(values[row])!r} is not finite")
     frame = table.column("frame").to_numpy()
     vid = table.column("vehicle_id").to_numpy()
     if (frame < 0).any():
@@ -541,7 +541,7 @@ def validate_table(table: pa.Table, source: str, dt: float | None = None, episod
         off = np.abs(time - frame * dt) > 1e-6 * max(1.0, dt)
         if off.any():
             row = _first_bad_row(off)
-            raise RoguesimError(f"{source}: column 'time' row {row + 1}: value {time[row]!r} does not match "
+            raise RoguesimError(f"{source}: column 'time' row {row + 1}: value {float(time[row])!r} does not match "
                                 f"frame {int(frame[row])} x dt {dt}")
 
 

@@ -1,0 +1,134 @@
+"""Dataset benchmarks: file formats (write speed, size, read speed into pandas) and generation
+throughput (rows/s, episodes/s) with 1 and 2 worker processes, measured side by side in one run.
+
+    python benchmarks/generate_bench.py formats      # synthetic paper-sized episodes, no simulator
+    python benchmarks/generate_bench.py generate     # the real scenario, 1 vs 2 workers
+    python benchmarks/generate_bench.py              # both
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable
+
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+
+from roguesim import dataset
+
+
+def _best(fn: Callable[[], object], repeat: int) -> float:
+    """Best wall time of `repeat` calls (the least disturbed by the other helpers' processes)."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def bench_formats(vehicles: int, frames: int, repeat: int) -> None:
+    """Write/size/read figures for Parquet (several codecs) and CSV on one synthetic episode."""
+    import pandas as pd
+
+    table = dataset.synthetic_table(n_vehicles=vehicles, frames=frames, n_rogues=min(20, vehicles))
+    rows = table.num_rows
+    tmp = Path(tempfile.mkdtemp(prefix="roguesim-fmt-"))
+    print(f"format benchmark: one episode of {vehicles} vehicles x {frames} frames = {rows} rows, "
+          f"best of {repeat}")
+    print(f"{'format':<22} {'MB':>7} {'B/row':>6} {'write s':>8} {'Mrows/s':>8} "
+          f"{'read->pandas s':>15} {'Mrows/s':>8}")
+    variants: list[tuple[str, Callable[[], bytes], Callable[[Path], object]]] = []
+
+    def parquet_variant(codec: str, level: int | None) -> tuple[str, Callable[[], bytes], Callable[[Path], object]]:
+        def enc() -> bytes:
+            sink = io.BytesIO()
+            opts = dict(dataset.PARQUET_OPTIONS, compression=codec, compression_level=level)
+            pq.write_table(table, sink, row_group_size=dataset.ROW_GROUP_SIZE, **opts)
+            return sink.getvalue()
+        label = f"parquet {codec}" + (f" {level}" if level is not None else "")
+        return label, enc, lambda p: pd.read_parquet(p)
+
+    variants.append(parquet_variant("zstd", 3))
+    variants.append(parquet_variant("snappy", None))
+    variants.append(parquet_variant("none", None))
+    variants.append(("csv (pd.read_csv C)", lambda: dataset.encode_table(table, "csv"),
+                     lambda p: pd.read_csv(p)))
+    variants.append(("csv (pyarrow reader)", lambda: dataset.encode_table(table, "csv"),
+                     lambda p: pacsv.read_csv(p).to_pandas()))
+    variants.append(("csv (roguesim reader)", lambda: dataset.encode_table(table, "csv"),
+                     lambda p: dataset.read_episode_file(p, dt=0.05, episode=0).to_pandas()))
+    variants.append(("parquet (roguesim rdr)", lambda: dataset.encode_table(table, "parquet"),
+                     lambda p: dataset.read_episode_file(p, dt=0.05, episode=0).to_pandas()))
+    try:
+        for label, enc, read in variants:
+            suffix = ".csv" if label.startswith("csv") else ".parquet"
+            path = tmp / f"episode{suffix}"
+
+            def write() -> None:
+                dataset.atomic_write_bytes(path, enc())
+
+            w = _best(write, repeat)
+            size = path.stat().st_size
+            r = _best(lambda: read(path), repeat)
+            print(f"{label:<22} {size / 1e6:7.2f} {size / rows:6.1f} {w:8.3f} {rows / w / 1e6:8.2f} "
+                  f"{r:15.3f} {rows / r / 1e6:8.2f}")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def bench_generate(episodes: int, duration: float, rogues: int, normals: int, fmt: str) -> None:
+    """Rows/s and episodes/s of `roguesim.generate.generate_dataset` with 1 and 2 workers."""
+    from roguesim.generate import GenerateSettings, generate_dataset
+
+    print(f"generation benchmark: {episodes} episodes of {duration:g} s, {rogues} rogues + {normals} normals, "
+          f"{fmt}")
+    print(f"{'workers':>7} {'wall s':>8} {'episodes/s':>11} {'rows/s':>9} {'rows':>9}  identical")
+    reference: dict[str, bytes] | None = None
+    for workers in (1, 2):
+        out = Path(tempfile.mkdtemp(prefix=f"roguesim-gen{workers}-"))
+        try:
+            settings = GenerateSettings(episodes=episodes, duration=duration, rogues=rogues,
+                                        normals=normals, seed=0, fmt=fmt)
+            t0 = time.perf_counter()
+            summary = generate_dataset(out, settings, workers=workers, progress=False)
+            wall = time.perf_counter() - t0
+            files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
+            same = "-" if reference is None else str(files == reference)
+            reference = reference or files
+            print(f"{workers:>7} {wall:8.2f} {episodes / wall:11.3f} {summary.rows / wall:9.0f} "
+                  f"{summary.rows:>9}  {same}")
+        finally:
+            shutil.rmtree(out, ignore_errors=True)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the chosen benchmarks and print their figures."""
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("which", nargs="?", choices=("formats", "generate", "all"), default="all")
+    parser.add_argument("--vehicles", type=int, default=101, help="formats: vehicles per frame")
+    parser.add_argument("--frames", type=int, default=1201, help="formats: frames per episode")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--episodes", type=int, default=4, help="generate: episodes per run")
+    parser.add_argument("--duration", type=float, default=10.0, help="generate: seconds per episode")
+    parser.add_argument("--rogues", type=int, default=20)
+    parser.add_argument("--normals", type=int, default=40)
+    parser.add_argument("--format", dest="fmt", choices=dataset.FORMATS, default="parquet")
+    args = parser.parse_args(argv)
+    print(f"python {sys.version.split()[0]}, pyarrow {pa.__version__}")
+    if args.which in ("formats", "all"):
+        bench_formats(args.vehicles, args.frames, args.repeat)
+    if args.which in ("generate", "all"):
+        bench_generate(args.episodes, args.duration, args.rogues, args.normals, args.fmt)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
