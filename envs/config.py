@@ -1,0 +1,249 @@
+"""Scenario defaults (vehicle classes, rogue behaviours) and the one-place validation of a config."""
+
+from __future__ import annotations
+
+import copy
+import difflib
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from envs.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class VehicleClass:
+    """One class of the vehicle mix: body size, IDM accelerations and desired speed."""
+
+    name: str
+    length: float  # [m]
+    width: float  # [m]
+    acc_max: float  # IDM ACC_MAX [m/s2]
+    comfort_acc_max: float  # IDM COMFORT_ACC_MAX [m/s2]
+    comfort_acc_min: float  # IDM COMFORT_ACC_MIN [m/s2] (negative)
+    speed_fraction: tuple[float, float]  # desired speed, as a fraction of the lane speed limit
+
+
+# From small cars to heavy trucks. "car" is highway-env's own 5 m x 2 m vehicle.
+VEHICLE_CLASSES: dict[str, VehicleClass] = {
+    c.name: c
+    for c in (
+        VehicleClass("small_car", 4.0, 1.8, 6.0, 3.0, -5.0, (0.80, 1.00)),
+        VehicleClass("car", 5.0, 2.0, 6.0, 3.0, -5.0, (0.80, 1.00)),
+        VehicleClass("suv", 5.4, 2.1, 5.0, 2.6, -5.0, (0.80, 0.95)),
+        VehicleClass("van", 6.0, 2.2, 4.0, 2.2, -4.5, (0.75, 0.90)),
+        VehicleClass("truck", 10.0, 2.5, 2.5, 1.4, -4.0, (0.65, 0.78)),
+        VehicleClass("heavy_truck", 16.0, 2.6, 2.0, 1.0, -3.5, (0.60, 0.72)),
+    )
+}
+
+BEHAVIOURS: tuple[str, ...] = ("zigzag", "cutin", "speeding", "tailgating")
+
+# Longest vehicle plus clearance: the road length one vehicle needs in a lane at spawn time.
+SLOT_LENGTH = max(c.length for c in VEHICLE_CLASSES.values()) + 2.0  # [m]
+
+
+def default_rogue_config() -> dict:
+    """Per-behaviour settings of rogue vehicles; a [low, high] pair is drawn per vehicle."""
+    return {
+        # Relative weights of the behaviours among rogue vehicles (apportioned, then shuffled).
+        "behaviours": {"zigzag": 1.0, "cutin": 1.0, "speeding": 1.0, "tailgating": 1.0},
+        "color": [230, 40, 200],  # RGB when rendered
+        "zigzag": {
+            "amplitude": [0.5, 0.9],  # lateral oscillation amplitude [m], stays inside the lane
+            "period": [2.0, 4.0],  # [s]
+        },
+        "cutin": {
+            "rate": 0.25,  # attempted cut-ins per second (Poisson process per vehicle)
+            "min_clearance": 1.0,  # bumper-to-bumper room needed ahead and behind [m]
+            "lateral_time": 0.25,  # lateral time constant [s] (normal cars: 0.6 s)
+        },
+        "speeding": {
+            "speed_factor": [1.2, 1.5],  # desired speed / lane speed limit
+            "max_speed": 60.0,  # replaces Vehicle.MAX_SPEED (40 m/s) for these vehicles [m/s]
+        },
+        "tailgating": {
+            "time_wanted": [0.3, 0.6],  # IDM time headway [s] (normal cars: 1.5 s)
+            "jam_distance": 1.5,  # bumper-to-bumper jam distance [m] (normal cars: 5 m)
+            "speed_factor": [0.95, 1.05],  # desired speed / lane speed limit
+        },
+    }
+
+
+def default_vehicle_mix() -> dict:
+    """Relative shares of the vehicle classes among normal and rogue vehicles."""
+    return {"small_car": 0.15, "car": 0.40, "suv": 0.20, "van": 0.10, "truck": 0.10, "heavy_truck": 0.05}
+
+
+def scenario_defaults() -> dict:
+    """The scenario's own config keys and their defaults (merged over highway-env's)."""
+    return {
+        "lanes_count": 4,
+        "normal_vehicles_count": 80,
+        "rogue_vehicles_count": 20,
+        "duration": 60,  # [s]
+        "simulation_frequency": 20,  # [Hz]
+        "policy_frequency": 20,  # [Hz]
+        "ego_autopilot": False,
+        "terminate_on_ego_crash": True,
+        "speed_limit": 30.0,  # [m/s]
+        "traffic_length": 1200.0,  # stretch of road centred on the ego that holds the traffic [m]
+        "recycle_margin": 50.0,  # how far beyond that stretch a vehicle goes before it is recycled [m]
+        "vehicle_mix": default_vehicle_mix(),
+        "rogue": default_rogue_config(),
+        "prediction": None,  # online-prediction settings, read by envs.online
+    }
+
+
+def _fail(key: str, value: Any, why: str) -> None:
+    raise ConfigError(f"config key {key!r} = {value!r}: {why}")
+
+
+def _unknown(key: str, known: list[str]) -> None:
+    near = difflib.get_close_matches(key, known, n=1, cutoff=0.5)
+    hint = f"; did you mean {near[0]!r}?" if near else ""
+    raise ConfigError(f"unknown config key {key!r}{hint}")
+
+
+def _number(key: str, value: Any) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(key, value, "expected a number")
+    return float(value)
+
+
+def _range(key: str, value: Any, low: float, high: float | None = None) -> tuple[float, float]:
+    """A scalar or a [low, high] pair, every value within [low, high]."""
+    if isinstance(value, (list, tuple)):
+        if len(value) != 2:
+            _fail(key, value, "expected a number or a [low, high] pair")
+        lo, hi = _number(key, value[0]), _number(key, value[1])
+        if lo > hi:
+            _fail(key, value, "low is above high")
+    else:
+        lo = hi = _number(key, value)
+    if lo < low or (high is not None and hi > high):
+        bound = f"in [{low}, {high}]" if high is not None else f">= {low}"
+        _fail(key, value, f"must be {bound}")
+    return lo, hi
+
+
+def _positive_int(key: str, value: Any, allow_zero: bool) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        _fail(key, value, "expected an integer")
+    if value < 0 or (value == 0 and not allow_zero):
+        _fail(key, value, "must be positive" if not allow_zero else "must be >= 0")
+    return value
+
+
+def merge_nested(base: dict, override: Mapping, path: str, replace: frozenset[str] = frozenset()) -> dict:
+    """Deep-merge `override` into a copy of `base`, rejecting keys `base` lacks; paths in `replace` are
+    taken whole from `override`."""
+    out = copy.deepcopy(base)
+    for key, value in override.items():
+        sub = f"{path}.{key}"
+        if key not in base:
+            _unknown(sub, [f"{path}.{k}" for k in base])
+        if isinstance(base[key], dict) and isinstance(value, Mapping) and sub not in replace:
+            out[key] = merge_nested(base[key], value, sub, replace)
+        else:
+            out[key] = copy.deepcopy(dict(value) if isinstance(value, Mapping) else value)
+    return out
+
+
+def check_keys(config: Mapping, known: Mapping) -> None:
+    """Raise ConfigError on a top-level key `known` lacks, suggesting the nearest known name."""
+    for key in config:
+        if key not in known:
+            _unknown(key, list(known))
+
+
+def validate(config: Mapping) -> None:
+    """Check the scenario keys of a full config; raise ConfigError with one line naming the key."""
+    lanes = _positive_int("lanes_count", config["lanes_count"], allow_zero=False)
+    normal = _positive_int("normal_vehicles_count", config["normal_vehicles_count"], allow_zero=True)
+    rogue = _positive_int("rogue_vehicles_count", config["rogue_vehicles_count"], allow_zero=True)
+    if normal + rogue == 0:
+        _fail("normal_vehicles_count", normal, "the scenario needs at least one vehicle besides the ego")
+    if _number("duration", config["duration"]) <= 0:
+        _fail("duration", config["duration"], "must be positive")
+    sim = _positive_int("simulation_frequency", config["simulation_frequency"], allow_zero=False)
+    pol = _positive_int("policy_frequency", config["policy_frequency"], allow_zero=False)
+    if sim % pol:
+        _fail("policy_frequency", pol, f"must divide simulation_frequency ({sim}) exactly")
+    ego_lane = config.get("initial_lane_id")
+    if ego_lane is not None and (isinstance(ego_lane, bool) or not isinstance(ego_lane, int) or not 0 <= ego_lane < lanes):
+        _fail("initial_lane_id", ego_lane, f"expected None or a lane id in [0, {lanes - 1}]")
+    if config.get("controlled_vehicles", 1) != 1:
+        _fail("controlled_vehicles", config["controlled_vehicles"], "the scenario has exactly one ego vehicle")
+    for key in ("ego_autopilot", "terminate_on_ego_crash"):
+        if not isinstance(config[key], bool):
+            _fail(key, config[key], "expected true or false")
+    if _number("speed_limit", config["speed_limit"]) <= 0:
+        _fail("speed_limit", config["speed_limit"], "must be positive")
+    length = _number("traffic_length", config["traffic_length"])
+    if length <= 0:
+        _fail("traffic_length", length, "must be positive")
+    if _number("recycle_margin", config["recycle_margin"]) < 0:
+        _fail("recycle_margin", config["recycle_margin"], "must be >= 0")
+    capacity = lanes * int(length // SLOT_LENGTH)
+    if normal + rogue + 1 > capacity:
+        key = "rogue_vehicles_count" if rogue > capacity - 1 else "normal_vehicles_count"
+        raise ConfigError(
+            f"config key {key!r}: {normal} normal + {rogue} rogue vehicles + the ego do not fit on "
+            f"{lanes} lanes x {length:g} m of traffic_length (at most {capacity} vehicles, "
+            f"{SLOT_LENGTH:g} m each)"
+        )
+    _validate_mix(config["vehicle_mix"])
+    _validate_rogue(config["rogue"], rogue)
+
+
+def _validate_mix(mix: Any) -> None:
+    if not isinstance(mix, Mapping) or not mix:
+        _fail("vehicle_mix", mix, "expected a mapping of vehicle class to share")
+    for name, share in mix.items():
+        if name not in VEHICLE_CLASSES:
+            _unknown(f"vehicle_mix.{name}", [f"vehicle_mix.{k}" for k in VEHICLE_CLASSES])
+        if _number(f"vehicle_mix.{name}", share) < 0:
+            _fail(f"vehicle_mix.{name}", share, "must be >= 0")
+    if sum(float(s) for s in mix.values()) <= 0:
+        _fail("vehicle_mix", dict(mix), "the shares must not all be zero")
+
+
+def _validate_rogue(rogue: Any, count: int) -> None:
+    if not isinstance(rogue, Mapping):
+        _fail("rogue", rogue, "expected a mapping")
+    weights = rogue["behaviours"]
+    if not isinstance(weights, Mapping):
+        _fail("rogue.behaviours", weights, "expected a mapping of behaviour name to weight")
+    for name, w in weights.items():
+        if name not in BEHAVIOURS:
+            _unknown(f"rogue.behaviours.{name}", [f"rogue.behaviours.{b}" for b in BEHAVIOURS])
+        if _number(f"rogue.behaviours.{name}", w) < 0:
+            _fail(f"rogue.behaviours.{name}", w, "must be >= 0")
+    if count and sum(float(w) for w in weights.values()) <= 0:
+        _fail("rogue.behaviours", dict(weights), "the weights must not all be zero when there are rogue vehicles")
+    color = rogue["color"]
+    if not (
+        isinstance(color, (list, tuple))
+        and len(color) == 3
+        and all(isinstance(c, int) and not isinstance(c, bool) and 0 <= c <= 255 for c in color)
+    ):
+        _fail("rogue.color", color, "expected three integers in [0, 255]")
+    z, c, s, t = rogue["zigzag"], rogue["cutin"], rogue["speeding"], rogue["tailgating"]
+    _range("rogue.zigzag.amplitude", z["amplitude"], 0.0, 1.5)
+    lo, _ = _range("rogue.zigzag.period", z["period"], 0.0)
+    if lo <= 0:
+        _fail("rogue.zigzag.period", z["period"], "must be positive")
+    _range("rogue.cutin.rate", c["rate"], 0.0)
+    _range("rogue.cutin.min_clearance", c["min_clearance"], 0.0)
+    lo, _ = _range("rogue.cutin.lateral_time", c["lateral_time"], 0.0)
+    if lo <= 0:
+        _fail("rogue.cutin.lateral_time", c["lateral_time"], "must be positive")
+    _range("rogue.speeding.speed_factor", s["speed_factor"], 1.0)
+    max_speed = _number("rogue.speeding.max_speed", s["max_speed"])
+    if max_speed <= 0:
+        _fail("rogue.speeding.max_speed", max_speed, "must be positive")
+    lo, _ = _range("rogue.tailgating.time_wanted", t["time_wanted"], 0.0)
+    if lo <= 0:
+        _fail("rogue.tailgating.time_wanted", t["time_wanted"], "must be positive")
+    _range("rogue.tailgating.jam_distance", t["jam_distance"], 0.0)
+    _range("rogue.tailgating.speed_factor", t["speed_factor"], 0.0)

@@ -1,0 +1,302 @@
+"""The rogue-traffic highway scenario: a HighwayEnv with a vehicle mix, rogue drivers and recycling."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Mapping
+
+import numpy as np
+from highway_env.envs.common.action import Action
+from highway_env.envs.highway_env import HighwayEnv
+from highway_env.road.road import Road, RoadNetwork
+from highway_env.vehicle.kinematics import Vehicle
+
+from envs.config import VEHICLE_CLASSES, check_keys, merge_nested, scenario_defaults, validate
+from envs.vehicles import STOCK_CLASSES, apply_class, label
+
+# Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
+_DROPPED_KEYS = ("vehicles_count", "ego_spacing", "vehicles_density", "other_vehicles_type")
+# Nested dicts an override replaces as a whole rather than merging key by key.
+_REPLACED = frozenset({"rogue.behaviours"})
+# Room a recycled vehicle needs ahead of and behind it in its new lane, bumper to bumper [m].
+_SPAWN_CLEARANCE = 12.0
+
+
+def apportion(weights: Mapping[str, float], total: int) -> list[str]:
+    """Split `total` items over names in proportion to `weights` (largest remainders, name order on ties)."""
+    names = [n for n in weights if weights[n] > 0]
+    if not names or total == 0:
+        return []
+    s = sum(weights[n] for n in names)
+    exact = [total * weights[n] / s for n in names]
+    counts = [int(math.floor(e)) for e in exact]
+    order = sorted(range(len(names)), key=lambda i: (-(exact[i] - counts[i]), i))
+    for i in order[: total - sum(counts)]:
+        counts[i] += 1
+    return [n for n, c in zip(names, counts) for _ in range(c)]
+
+
+class RogueHighwayEnv(HighwayEnv):
+    """A straight multi-lane highway with normal IDM/MOBIL traffic and rogue drivers around the ego.
+
+    Normal vehicles are highway-env's IDMVehicle; rogue vehicles add one behaviour each (zig-zag,
+    cut-in, speeding, tailgating). Vehicles drawn from a mix of classes (small cars to heavy trucks).
+    Traffic lives on a stretch of `traffic_length` metres centred on the ego; a vehicle that drifts
+    more than `recycle_margin` beyond it is replaced by a fresh one (new vehicle_id) at the other end.
+    """
+
+    def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
+        # AbstractEnv.__init__ calls reset(), so everything reset() reads must exist before it.
+        self.online_predictor = None
+        self.collisions: list[dict] = []
+        self._step_collisions: list[dict] = []
+        self._crashed_ids: set[int] = set()
+        self._next_vehicle_id = 1
+        super().__init__(config, render_mode)
+
+    @classmethod
+    def default_config(cls) -> dict:
+        config = super().default_config()
+        for key in _DROPPED_KEYS:
+            config.pop(key, None)
+        config.update(scenario_defaults())
+        return config
+
+    def configure(self, config: dict | None) -> None:
+        """Merge `config` over the current config (nested "rogue" key by key) and validate the result."""
+        if config:
+            check_keys(config, self.config)
+            config = dict(config)
+            if isinstance(config.get("rogue"), Mapping):
+                config["rogue"] = merge_nested(self.config["rogue"], config["rogue"], "rogue", _REPLACED)
+            if isinstance(config.get("vehicle_mix"), Mapping):
+                config["vehicle_mix"] = dict(config["vehicle_mix"])
+        super().configure(config)
+        validate(self.config)
+
+    # ----- scene ---------------------------------------------------------------------------------
+
+    @property
+    def sim_dt(self) -> float:
+        """Seconds per simulation tick."""
+        return 1.0 / self.config["simulation_frequency"]
+
+    def _road_length(self) -> float:
+        """Long enough for the ego and the traffic around it for the whole episode (at up to 50 m/s)."""
+        cfg = self.config
+        return max(10000.0, self._ego_x0() + cfg["traffic_length"] + cfg["recycle_margin"] + 50.0 * cfg["duration"])
+
+    def _ego_x0(self) -> float:
+        return self.config["traffic_length"] / 2 + self.config["recycle_margin"] + 50.0
+
+    def _create_road(self) -> None:
+        """A straight road of `lanes_count` lanes at `speed_limit`."""
+        network = RoadNetwork.straight_road_network(
+            self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"]
+        )
+        self.road = Road(
+            network=network,
+            np_random=self.np_random,
+            record_history=self.config["show_trajectories"],
+            neighbour_vehicles_connected_lanes=self.config["neighbour_vehicles_connected_lanes"],
+        )
+        self.road.rogue_events = []
+
+    def _vehicle_classes(self) -> dict[str, type]:
+        return STOCK_CLASSES
+
+    def _create_vehicles(self) -> None:
+        """Place the ego and the traffic on regular per-lane slots (jittered) around the ego."""
+        cfg, rng = self.config, self.np_random
+        self.collisions, self._step_collisions, self._crashed_ids = [], [], set()
+        self._next_vehicle_id = 1
+        lanes = cfg["lanes_count"]
+        n_other = cfg["normal_vehicles_count"] + cfg["rogue_vehicles_count"]
+        per_lane = math.ceil((n_other + 1) / lanes)
+        length = cfg["traffic_length"]
+        spacing = length / per_lane
+        x_start = self._ego_x0() - length / 2
+        ego_lane = cfg["initial_lane_id"] if cfg["initial_lane_id"] is not None else int(rng.integers(lanes))
+        ego_slot = ego_lane * per_lane + per_lane // 2
+        others = [i for i in range(lanes * per_lane) if i != ego_slot]
+        slots = sorted(rng.permutation(others)[:n_other].tolist())
+        jitter = (spacing - 18.0) / 2  # keeps centres >= one slot length apart (envs.config.SLOT_LENGTH)
+        kinds = ["normal"] * cfg["normal_vehicles_count"] + apportion(
+            cfg["rogue"]["behaviours"], cfg["rogue_vehicles_count"]
+        )
+        kinds = [kinds[i] for i in rng.permutation(len(kinds))]
+
+        def slot_x(slot: int) -> tuple[int, float]:
+            return slot // per_lane, x_start + (slot % per_lane + 0.5) * spacing
+
+        lane_id, x = slot_x(ego_slot)
+        self.controlled_vehicles = [self._make_ego(lane_id, x)]
+        self.road.vehicles = list(self.controlled_vehicles)
+        placed = []
+        for slot, kind in zip(slots, kinds):
+            lane_id, x = slot_x(slot)
+            placed.append((x + rng.uniform(-jitter, jitter) if jitter > 0 else x, lane_id, kind))
+        for x, lane_id, kind in sorted(placed):
+            vclass = self._draw_class()
+            target = self._draw_target_speed(vclass)
+            speed = min(target, cfg["speed_limit"]) * rng.uniform(0.85, 1.0)
+            self.road.vehicles.append(self._make_vehicle(kind, vclass, lane_id, x, speed, target))
+
+    def _draw_class(self) -> str:
+        mix = self.config["vehicle_mix"]
+        names = [n for n in mix if mix[n] > 0]
+        p = np.array([mix[n] for n in names], dtype=float)
+        return names[int(self.np_random.choice(len(names), p=p / p.sum()))]
+
+    def _draw_target_speed(self, vclass: str) -> float:
+        lo, hi = VEHICLE_CLASSES[vclass].speed_fraction
+        return float(self.np_random.uniform(lo, hi)) * self.config["speed_limit"]
+
+    def _make_ego(self, lane_id: int, x: float) -> Vehicle:
+        lane = self.road.network.get_lane(("0", "1", lane_id))
+        if self.config["ego_autopilot"]:
+            ego = self._vehicle_classes()["normal"](
+                self.road, lane.position(x, 0), lane.heading_at(x), 25.0, target_speed=self._draw_target_speed("car")
+            )
+            apply_class(ego, VEHICLE_CLASSES["car"])
+        else:
+            ego = self.action_type.vehicle_class(self.road, lane.position(x, 0), lane.heading_at(x), 25.0)
+        label(ego, 0, "ego", False, "car")
+        return ego
+
+    def _make_vehicle(self, kind: str, vclass: str, lane_id: int, x: float, speed: float, target: float) -> Vehicle:
+        """A new labelled vehicle with a fresh vehicle_id; rogue parameters drawn from its own RNG stream."""
+        lane = self.road.network.get_lane(("0", "1", lane_id))
+        v = self._vehicle_classes()[kind](
+            self.road, lane.position(x, 0), lane.heading_at(x), speed, target_speed=target
+        )
+        v.randomize_behavior()
+        apply_class(v, VEHICLE_CLASSES[vclass])
+        label(v, self._next_vehicle_id, kind, kind != "normal", vclass)
+        self._next_vehicle_id += 1
+        if kind != "normal":
+            seed = int(self.np_random.integers(2**63))
+            v.setup_rogue(np.random.default_rng(seed), self.config["rogue"], self.config["speed_limit"])
+            v.color = tuple(self.config["rogue"]["color"])
+        return v
+
+    # ----- simulation ------------------------------------------------------------------------------
+
+    def _simulate(self, action: Action | None = None) -> None:
+        """AbstractEnv._simulate, plus crash bookkeeping and recycling after every tick."""
+        frames = int(self.config["simulation_frequency"] // self.config["policy_frequency"])
+        self._step_collisions = []
+        del self.road.rogue_events[:]
+        for frame in range(frames):
+            if (
+                action is not None
+                and not self.config["manual_control"]
+                and not self.config["ego_autopilot"]
+                and self.steps % frames == 0
+            ):
+                self.action_type.act(action)
+            self.road.act()
+            self.road.step(self.sim_dt)
+            self.steps += 1
+            self._record_collisions()
+            self._recycle()
+            if frame < frames - 1:
+                self._automatic_rendering()
+        self.enable_auto_render = False
+
+    def _record_collisions(self) -> None:
+        """Append a record for every vehicle whose crashed flag went up during the last tick."""
+        new = [v for v in self.road.vehicles if v.crashed and v.vehicle_id not in self._crashed_ids]
+        if not new:
+            return
+        crashed = [v for v in self.road.vehicles if v.crashed]
+        t = self.steps * self.sim_dt
+        for v in new:
+            others = [o for o in crashed if o is not v]
+            other = min(others, key=lambda o: float(np.hypot(*(o.position - v.position))), default=None)
+            record = {
+                "time": t,
+                "vehicle_id": v.vehicle_id,
+                "vehicle_class": v.vehicle_class,
+                "behaviour": v.behaviour,
+                "is_rogue": v.is_rogue,
+                "x": float(v.position[0]),
+                "y": float(v.position[1]),
+                "speed": float(v.speed),
+                "other_id": other.vehicle_id if other is not None else -1,
+            }
+            self._crashed_ids.add(v.vehicle_id)
+            self.collisions.append(record)
+            self._step_collisions.append(record)
+
+    def _recycle(self) -> None:
+        """Replace vehicles beyond the traffic stretch by new ones entering at its other end."""
+        cfg = self.config
+        ego = self.vehicle
+        ego_x = float(ego.position[0])
+        half, limit = cfg["traffic_length"] / 2, cfg["traffic_length"] / 2 + cfg["recycle_margin"]
+        leaving = [(v, float(v.position[0]) - ego_x) for v in self.road.vehicles if v is not ego]
+        removed = set()
+        for old, dx in leaving:
+            if abs(dx) <= limit:
+                continue
+            edge = ego_x + (half if dx < 0 else -half)
+            spot = self._spawn_spot(edge, old.LENGTH)
+            if spot is None:
+                continue  # no room at the entry this tick: try again at the next one
+            lane_id, speed = spot
+            target = self._draw_target_speed(old.vehicle_class)
+            speed = target if speed is None else min(speed, target)
+            self.road.vehicles.append(self._make_vehicle(old.behaviour, old.vehicle_class, lane_id, edge, speed, target))
+            removed.add(id(old))
+        if removed:
+            self.road.vehicles = [v for v in self.road.vehicles if id(v) not in removed]
+
+    def _spawn_spot(self, x: float, length: float) -> tuple[int, float | None] | None:
+        """The lane with most room around `x` and the speed of its nearest moving vehicle within 100 m,
+        or None when no lane has room."""
+        best = None
+        for lane_id in range(self.config["lanes_count"]):
+            room, near_speed, near_d = math.inf, None, 100.0
+            for v in self.road.vehicles:
+                if v.lane_index[2] != lane_id and getattr(v, "target_lane_index", v.lane_index)[2] != lane_id:
+                    continue
+                d = abs(float(v.position[0]) - x)
+                room = min(room, d - (v.LENGTH + length) / 2)
+                if d < near_d and not v.crashed:
+                    near_d, near_speed = d, float(v.speed)
+            if room >= _SPAWN_CLEARANCE and (best is None or room > best[0]):
+                best = (room, lane_id, near_speed)
+        return None if best is None else (best[1], best[2])
+
+    # ----- gym API -----------------------------------------------------------------------------------
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        obs, info = super().reset(seed=seed, options=options)
+        if self.online_predictor is not None:
+            self.online_predictor.reset()
+        return obs, info
+
+    def step(self, action: Action) -> tuple[Any, float, bool, bool, dict]:
+        obs, reward, terminated, truncated, info = super().step(action)
+        if self.online_predictor is not None:
+            self.online_predictor.update(self)
+            info.update(self.online_predictor.info())
+        return obs, reward, terminated, truncated, info
+
+    def _info(self, obs: Any, action: Action | None = None) -> dict:
+        info = super()._info(obs, action)
+        info["time"] = float(self.time)
+        info["collisions"] = list(self._step_collisions)
+        info["crashes"] = len(self.collisions)
+        info["rogue_crashes"] = sum(1 for r in self.collisions if r["is_rogue"])
+        info["cut_ins"] = list(self.road.rogue_events) if self.road is not None else []
+        return info
+
+    def _is_terminated(self) -> bool:
+        return bool(
+            self.config["terminate_on_ego_crash"]
+            and self.vehicle.crashed
+            or self.config["offroad_terminal"]
+            and not self.vehicle.on_road
+        )
