@@ -68,21 +68,26 @@ COLUMNS: tuple[Column, ...] = (
     Column("x", pa.float64(), "m", "Position of the vehicle centre along the road (road frame)."),
     Column("y", pa.float64(), "m", "Position of the vehicle centre across the road (road frame; lane 0 "
            "centre at y = 0, y grows towards higher lane indices, i.e. to the right of travel)."),
-    Column("vx", pa.float64(), "m/s", "Velocity component along x."),
-    Column("vy", pa.float64(), "m/s", "Velocity component along y."),
+    Column("vx", pa.float64(), "m/s", "speed * cos(heading), highway-env's Vehicle.velocity along x. The "
+           "kinematic bicycle model moves the centre along heading + slip angle, so the displacement to "
+           "the next frame equals (vx, vy) * dt only while the vehicle is not steering."),
+    Column("vy", pa.float64(), "m/s", "speed * sin(heading), highway-env's Vehicle.velocity along y."),
     Column("heading", pa.float64(), "rad", "Heading angle from the +x axis (positive towards +y)."),
-    Column("speed", pa.float64(), "m/s", "Speed along the heading (vx = speed cos(heading))."),
-    Column("acceleration", pa.float64(), "m/s^2", "Longitudinal acceleration command applied in this step."),
-    Column("lane", pa.int16(), "", "Index of the lane the vehicle is assigned to (0 = leftmost)."),
+    Column("speed", pa.float64(), "m/s", "Speed; the centre moves exactly speed * dt between this frame "
+           "and the next (unless a collision displaces it)."),
+    Column("acceleration", pa.float64(), "m/s^2", "Longitudinal acceleration command applied during the "
+           "step that led to this frame: speed[frame] = speed[frame - 1] + acceleration[frame] * dt."),
+    Column("lane", pa.int16(), "", "Index of the lane closest to the vehicle (0 = leftmost)."),
     Column("length", pa.float64(), "m", "Vehicle length."),
     Column("width", pa.float64(), "m", "Vehicle width."),
     Column("vehicle_class", pa.string(), "", "Vehicle class name (e.g. car, truck)."),
     Column("is_rogue", pa.bool_(), "", "True for rogue vehicles."),
     Column("behaviour", pa.string(), "", "Behaviour label: 'normal', 'ego', or the rogue behaviour "
            "(e.g. zigzag, cutin, speeding, tailgating)."),
-    Column("crashed", pa.bool_(), "", "True once the vehicle has collided."),
-    Column("leader_id", pa.int32(), "", "vehicle_id of the vehicle ahead in the same lane, -1 when none."),
-    Column("follower_id", pa.int32(), "", "vehicle_id of the vehicle behind in the same lane, -1 when none."),
+    Column("crashed", pa.bool_(), "", "True once the vehicle has collided (highway-env then brakes it "
+           "to a stop)."),
+    Column("leader_id", pa.int32(), "", "vehicle_id of the nearest vehicle ahead in the same lane, -1 when none."),
+    Column("follower_id", pa.int32(), "", "vehicle_id of the nearest vehicle behind in the same lane, -1 when none."),
 )
 COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in COLUMNS)
 SCHEMA = pa.schema([pa.field(c.name, c.type, nullable=False) for c in COLUMNS])

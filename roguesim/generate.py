@@ -1,0 +1,574 @@
+"""Generate a rogue-traffic dataset: run `rogue-highway-v0` episodes as a pure traffic simulator
+(ego on autopilot), one row per vehicle per frame, in parallel processes or on a Ray cluster.
+
+Each episode's seed derives from the base seed and the episode index only, and every file is
+encoded without timestamps, so the dataset is byte-identical whatever the worker count, backend or
+number of interruptions. Workers only compute: the parent process writes every file atomically
+(temporary file, then rename; the metadata file last), so a killed run leaves complete episodes and
+`resume=True` finishes the rest.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import multiprocessing
+import os
+import platform
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import metadata as importlib_metadata
+from pathlib import Path
+from typing import Any, Callable, Iterator, Mapping, Sequence
+
+import numpy as np
+import pyarrow as pa
+
+from roguesim import dataset
+from roguesim.errors import RoguesimError
+
+ENV_ID = "rogue-highway-v0"
+MANIFEST_NAME = "dataset.json"
+MANIFEST_FORMAT = "roguesim-dataset"
+BACKENDS = ("local", "ray")
+PRESETS: dict[str, dict[str, Any]] = {
+    # The paper's synthetic set: 20 rogue vehicles, one minute, 20 Hz.
+    "paper": {"rogues": 20, "duration": 60.0, "frequency": 20},
+}
+# Episodes at least this many frames long get a second progress bar over frames.
+LONG_EPISODE_FRAMES = 1200
+_VERSIONED_PACKAGES = ("numpy", "gymnasium", "highway-env", "pyarrow", "roguesim")
+# Snapshot fields copied into the table as they are; episode, frame and time are added here.
+_SNAPSHOT_FIELDS = tuple(n for n in dataset.COLUMN_NAMES if n not in ("episode", "frame", "time"))
+
+
+@dataclass(frozen=True)
+class GenerateSettings:
+    """What a dataset is made of; equal settings give byte-identical datasets."""
+
+    episodes: int = 1
+    duration: float = 60.0  # [s] simulated per episode
+    rogues: int = 20
+    normals: int = 80
+    seed: int = 0
+    fmt: str = "parquet"
+    frequency: int = 20  # [Hz] simulation and sampling frequency
+    env_config: Mapping[str, Any] = field(default_factory=dict)  # further rogue-highway-v0 keys
+
+    def validate(self) -> None:
+        """Raise RoguesimError naming the first bad setting."""
+        def need(ok: bool, name: str, value: Any, why: str) -> None:
+            if not ok:
+                raise RoguesimError(f"{name} = {value!r}: {why}")
+
+        for name in ("episodes", "rogues", "normals", "seed", "frequency"):
+            value = getattr(self, name)
+            need(isinstance(value, (int, np.integer)) and not isinstance(value, bool), name, value,
+                 "expected an integer")
+        need(self.episodes >= 1, "episodes", self.episodes, "must be at least 1")
+        need(self.rogues >= 0, "rogues", self.rogues, "must be >= 0")
+        need(self.normals >= 0, "normals", self.normals, "must be >= 0")
+        need(self.rogues + self.normals >= 1, "rogues", self.rogues,
+             "an episode needs at least one rogue or normal vehicle")
+        need(0 <= self.seed < 2**63, "seed", self.seed, "must be in [0, 2**63)")
+        need(self.frequency >= 1, "frequency", self.frequency, "must be at least 1 Hz")
+        need(isinstance(self.duration, (int, float)) and not isinstance(self.duration, bool)
+             and math.isfinite(self.duration) and self.duration > 0, "duration", self.duration,
+             "must be a positive number of seconds")
+        steps = self.duration * self.frequency
+        need(abs(steps - round(steps)) < 1e-9, "duration", self.duration,
+             f"must be a whole number of {1 / self.frequency:g} s frames at {self.frequency} Hz")
+        need(self.fmt in dataset.FORMATS, "format", self.fmt, f"choose one of {', '.join(dataset.FORMATS)}")
+        reserved = sorted(set(self.env_config) & set(self._base_config()))
+        need(not reserved, f"env_config[{reserved[0]!r}]" if reserved else "env_config",
+             self.env_config, "is set by the generator's own settings")
+
+    @property
+    def steps(self) -> int:
+        """Simulation steps per episode (frames = steps + 1, counting the state after reset)."""
+        return int(round(self.duration * self.frequency))
+
+    @property
+    def dt(self) -> float:
+        """Seconds between frames."""
+        return 1.0 / self.frequency
+
+    def _base_config(self) -> dict[str, Any]:
+        return {
+            "duration": self.duration,
+            "rogue_vehicles_count": self.rogues,
+            "normal_vehicles_count": self.normals,
+            "simulation_frequency": self.frequency,
+            "policy_frequency": self.frequency,
+            # A pure traffic simulator: the ego drives like the others and a crash ends nothing.
+            "ego_autopilot": True,
+            "terminate_on_ego_crash": False,
+        }
+
+    def env_overrides(self) -> dict[str, Any]:
+        """The config handed to gym.make: the generator's keys plus `env_config`."""
+        config = _plain(dict(self.env_config))
+        config.update(self._base_config())
+        return config
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-JSON form, as stored in dataset.json."""
+        d = dataclasses.asdict(self)
+        d["env_config"] = _plain(dict(self.env_config))
+        return _plain(d)
+
+
+def settings_from_options(episodes: int | None = None, duration: float | None = None,
+                          rogues: int | None = None, normals: int | None = None, seed: int | None = None,
+                          fmt: str | None = None, preset: str | None = None,
+                          frequency: int | None = None) -> GenerateSettings:
+    """Settings from command-line style options: a preset fills what is not given explicitly."""
+    values: dict[str, Any] = {}
+    if preset is not None:
+        if preset not in PRESETS:
+            raise RoguesimError(f"unknown preset {preset!r}; choose one of {', '.join(PRESETS)}")
+        values.update(PRESETS[preset])
+    given = {"episodes": episodes, "duration": duration, "rogues": rogues, "normals": normals,
+             "seed": seed, "fmt": fmt, "frequency": frequency}
+    values.update({k: v for k, v in given.items() if v is not None})
+    if isinstance(values.get("duration"), int):
+        values["duration"] = float(values["duration"])
+    settings = GenerateSettings(**values)
+    settings.validate()
+    return settings
+
+
+def episode_seed(base_seed: int, index: int) -> int:
+    """The seed of episode `index`: a function of the base seed and the index only."""
+    # SeedSequence mixes both numbers, so neighbouring base seeds do not share episodes.
+    state = np.random.SeedSequence([int(base_seed), int(index)]).generate_state(2, np.uint32)
+    return ((int(state[1]) << 32) | int(state[0])) >> 1
+
+
+def _plain(value: Any) -> Any:
+    """A JSON-safe copy: containers become dicts/lists, NumPy scalars Python numbers, classes names."""
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else repr(v)
+    if value is None or isinstance(value, str):
+        return value
+    if isinstance(value, type):
+        return f"{value.__module__}.{value.__qualname__}"
+    # Never repr(): it may contain a memory address, which would make the metadata differ per run.
+    return f"<{type(value).__module__}.{type(value).__qualname__}>"
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python and the packages that shape the data."""
+    versions = {"python": platform.python_version()}
+    for name in _VERSIONED_PACKAGES:
+        try:
+            versions[name] = importlib_metadata.version(name)
+        except importlib_metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+# ---------------------------------------------------------------------------------- one episode
+
+def make_env(settings: GenerateSettings) -> Any:
+    """A rogue-highway-v0 env configured by `settings` (ego on autopilot, no early termination)."""
+    import gymnasium as gym
+
+    import envs  # noqa: F401  (registers rogue-highway-v0)
+
+    return gym.make(ENV_ID, config=settings.env_overrides())
+
+
+def _idle_action(env: Any) -> Any:
+    """An action the autopilot ignores, fixed so that nothing random is drawn for it."""
+    import gymnasium as gym
+
+    space = env.action_space
+    if isinstance(space, gym.spaces.Discrete):
+        return int(space.start)
+    if isinstance(space, gym.spaces.Box):
+        return np.zeros(space.shape, dtype=space.dtype)
+    return None
+
+
+def road_geometry(env: Any) -> dict[str, Any]:
+    """Lane centres and widths of the episode's straight road (for exports that need road edges)."""
+    road = env.unwrapped.road
+    lanes = []
+    for lane in road.network.lanes_list():
+        start = np.asarray(getattr(lane, "start", (0.0, 0.0)), dtype=float)
+        lanes.append({"y": float(start[1]), "width": float(lane.width_at(0.0))})
+    lanes.sort(key=lambda item: item["y"])
+    if not lanes:
+        return {"lanes": []}
+    return {
+        "lanes": lanes,
+        "left_edge_y": lanes[0]["y"] - lanes[0]["width"] / 2,
+        "right_edge_y": lanes[-1]["y"] + lanes[-1]["width"] / 2,
+    }
+
+
+def _snapshot_columns(snap: Any, source: str) -> dict[str, np.ndarray]:
+    cols = {}
+    for name in _SNAPSHOT_FIELDS:
+        try:
+            cols[name] = np.asarray(getattr(snap, name))
+        except AttributeError:
+            raise RoguesimError(f"{source}: traffic snapshot has no field {name!r}") from None
+    return cols
+
+
+def run_episode(settings: GenerateSettings, index: int,
+                on_frames: Callable[[int], None] | None = None) -> tuple[pa.Table, dict[str, Any]]:
+    """Simulate episode `index` and return its table (sorted by frame, vehicle_id) and metadata."""
+    import envs
+
+    seed = episode_seed(settings.seed, index)
+    env = make_env(settings)
+    try:
+        env.reset(seed=seed)
+        action = _idle_action(env)
+        per_frame: list[dict[str, np.ndarray]] = [_snapshot_columns(envs.traffic_snapshot(env), ENV_ID)]
+        stopped_early = None
+        reported = 0
+        for step in range(1, settings.steps + 1):
+            _, _, terminated, truncated, _ = env.step(action)
+            per_frame.append(_snapshot_columns(envs.traffic_snapshot(env), ENV_ID))
+            if on_frames is not None and step - reported >= 100:
+                on_frames(step - reported)
+                reported = step
+            if terminated or (truncated and step < settings.steps):
+                stopped_early = "terminated" if terminated else "truncated"
+                break
+        if on_frames is not None and len(per_frame) - 1 > reported:
+            on_frames(len(per_frame) - 1 - reported)
+        config = _plain(env.unwrapped.config)
+        road = road_geometry(env)
+    finally:
+        env.close()
+
+    counts = np.array([len(f["vehicle_id"]) for f in per_frame])
+    columns = {name: np.concatenate([f[name] for f in per_frame]) for name in _SNAPSHOT_FIELDS}
+    frame = np.repeat(np.arange(len(per_frame), dtype=np.int32), counts)
+    # One stable order for every frame, whatever order the road keeps its vehicles in.
+    order = np.lexsort((columns["vehicle_id"], frame))
+    columns = {name: values[order] for name, values in columns.items()}
+    frame = frame[order]
+    columns["frame"] = frame
+    # frame / f is the double nearest the true time, so it does not drift like a running sum.
+    columns["time"] = frame / float(settings.frequency)
+    columns["episode"] = np.full(frame.shape, index, dtype=np.int32)
+    table = dataset.table_from_columns(columns)
+
+    rogue = columns["is_rogue"].astype(bool)
+    behaviours, per_behaviour = np.unique(
+        np.asarray(columns["behaviour"], dtype=object)[rogue].astype(str), return_counts=True)
+    metadata = {
+        "seed": seed,
+        "dt": settings.dt,
+        "frequency_hz": settings.frequency,
+        "duration_s": settings.duration,
+        "frames": int(len(per_frame)),
+        "vehicles": int(len(np.unique(columns["vehicle_id"]))),
+        "rogue_vehicles": int(len(np.unique(columns["vehicle_id"][rogue]))),
+        "rogue_rows_by_behaviour": {str(b): int(n) for b, n in zip(behaviours, per_behaviour)},
+        "stopped_early": stopped_early,
+        "env_id": ENV_ID,
+        "config": config,
+        "road": road,
+        "versions": package_versions(),
+        "generator": {
+            "base_seed": settings.seed,
+            "episode_seed_rule": "numpy SeedSequence([base_seed, episode]).generate_state(2, uint32) "
+                                 "-> 63-bit integer",
+            "settings": settings.to_dict(),
+        },
+    }
+    return table, metadata
+
+
+def produce_episode(settings: GenerateSettings, index: int,
+                    on_frames: Callable[[int], None] | None = None) -> dataset.EncodedEpisode:
+    """Simulate and encode episode `index` (bytes of the data file and the metadata file)."""
+    table, metadata = run_episode(settings, index, on_frames)
+    return dataset.encode_episode(index, table, metadata, settings.fmt)
+
+
+# --------------------------------------------------------------------------------- the dataset
+
+@dataclass(frozen=True)
+class GenerateSummary:
+    """What a generate run did."""
+
+    directory: Path
+    episodes: int  # in the dataset
+    written: int  # written by this run
+    skipped: int  # complete already (resume)
+    rows: int  # written by this run
+    bytes: int  # of the data files written by this run
+    seconds: float
+
+
+def manifest(settings: GenerateSettings) -> dict[str, Any]:
+    """The dataset-level description stored in dataset.json (no timestamps: byte-identical reruns)."""
+    return {
+        "format": MANIFEST_FORMAT,
+        "format_version": dataset.FORMAT_VERSION,
+        "env_id": ENV_ID,
+        "settings": settings.to_dict(),
+        "episode_files": f"episode_NNNNNN.{settings.fmt} + episode_NNNNNN.json, N = 0..{settings.episodes - 1}",
+        "versions": package_versions(),
+        "columns": dataset.column_docs(),
+        "units": dataset.units(),
+        "coordinate_frame": dataset.COORDINATE_FRAME,
+    }
+
+
+def _check_manifest(path: Path, expected: dict[str, Any]) -> None:
+    try:
+        found = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise RoguesimError(f"{path}: unreadable dataset manifest ({exc})") from None
+    if not isinstance(found, dict) or found.get("format") != MANIFEST_FORMAT:
+        raise RoguesimError(f"{path}: not a roguesim dataset manifest")
+    for section in ("settings", "versions"):
+        old, new = found.get(section, {}), expected[section]
+        for key in sorted(set(old) | set(new)):
+            if old.get(key) != new.get(key):
+                what = "setting" if section == "settings" else "package version"
+                raise RoguesimError(
+                    f"{path}: {what} {key!r} was {old.get(key)!r}, now {new.get(key)!r}; resuming would "
+                    f"mix different data (use the original settings or a new --out directory)")
+
+
+def prepare_directory(out: Path, settings: GenerateSettings, resume: bool) -> None:
+    """Create `out` and its manifest, or check them when resuming; RoguesimError on a clash."""
+    if out.exists() and not out.is_dir():
+        raise RoguesimError(f"{out}: exists and is not a directory")
+    out.mkdir(parents=True, exist_ok=True)
+    manifest_path = out / MANIFEST_NAME
+    expected = manifest(settings)
+    existing = sorted(p.name for p in out.glob("episode_*"))
+    if manifest_path.exists():
+        if not resume:
+            raise RoguesimError(f"{out}: already holds a dataset; pass --resume to finish it, or choose "
+                                f"an empty --out directory")
+        _check_manifest(manifest_path, expected)
+    elif existing:
+        raise RoguesimError(f"{out}: holds episode files ({existing[0]}) but no {MANIFEST_NAME}; "
+                            f"choose an empty --out directory")
+    dataset.remove_stale_temporaries(out)
+    dataset.atomic_write_bytes(manifest_path, dataset.encode_metadata(expected))
+
+
+def _verified_complete(out: Path, index: int, fmt: str) -> bool:
+    """Complete, and the data file's bytes hash to what its metadata recorded."""
+    if not dataset.episode_is_complete(out, index, fmt):
+        return False
+    meta = json.loads(dataset.metadata_path(out, index).read_text(encoding="utf-8"))
+    digest = hashlib.sha256(dataset.data_path(out, index, fmt).read_bytes()).hexdigest()
+    return digest == meta.get("data_sha256")
+
+
+def generate_dataset(out: str | os.PathLike[str], settings: GenerateSettings, workers: int = 1,
+                     backend: str = "local", resume: bool = False, progress: bool = True) -> GenerateSummary:
+    """Generate (or with `resume`, finish) the dataset `settings` describes in directory `out`."""
+    start = time.perf_counter()
+    settings.validate()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise RoguesimError(f"workers = {workers!r}: must be an integer >= 1")
+    if backend not in BACKENDS:
+        raise RoguesimError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    out = Path(out)
+    if backend == "ray":
+        ray = _import_ray()
+    # Build one env in this process first: a bad config fails here, with one line, before any file.
+    make_env(settings).close()
+    prepare_directory(out, settings, resume)
+    todo = [i for i in range(settings.episodes) if not (resume and _verified_complete(out, i, settings.fmt))]
+    skipped = settings.episodes - len(todo)
+    totals = {"rows": 0, "bytes": 0}
+
+    def write(episode: dataset.EncodedEpisode) -> None:
+        dataset.write_encoded_episode(out, episode)
+        totals["rows"] += episode.rows
+        totals["bytes"] += len(episode.data)
+
+    with _Progress(settings, len(todo), skipped, progress) as bar:
+        if not todo:
+            pass
+        elif backend == "ray":
+            _run_ray(ray, settings, todo, workers, write, bar)
+        elif workers == 1 or len(todo) == 1:
+            for index in todo:
+                write(produce_episode(settings, index, bar.frames))
+                bar.episode_done()
+        else:
+            _run_pool(settings, todo, workers, write, bar)
+    return GenerateSummary(directory=out, episodes=settings.episodes, written=len(todo), skipped=skipped,
+                           rows=totals["rows"], bytes=totals["bytes"], seconds=time.perf_counter() - start)
+
+
+class _Progress:
+    """tqdm bars over episodes and, for long episodes, over frames; silent when disabled."""
+
+    def __init__(self, settings: GenerateSettings, todo: int, done: int, enabled: bool) -> None:
+        self.enabled = enabled
+        self.episodes = None
+        self.frame_bar = None
+        if not enabled:
+            return
+        from tqdm import tqdm
+
+        self.episodes = tqdm(total=todo + done, initial=done, unit="episode", desc="episodes",
+                             dynamic_ncols=True)
+        if settings.steps >= LONG_EPISODE_FRAMES and todo:
+            self.frame_bar = tqdm(total=todo * settings.steps, unit="frame", desc="frames",
+                                  dynamic_ncols=True, leave=False)
+
+    def frames(self, n: int) -> None:
+        """Count `n` more simulated frames."""
+        if self.frame_bar is not None:
+            self.frame_bar.update(n)
+
+    def episode_done(self) -> None:
+        """Count one more episode written."""
+        if self.episodes is not None:
+            self.episodes.update(1)
+
+    def __enter__(self) -> "_Progress":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for bar in (self.frame_bar, self.episodes):
+            if bar is not None:
+                bar.close()
+
+
+# ----------------------------------------------------------------------------- process pool
+
+_frame_counter: Any = None
+
+
+def _worker_init(counter: Any) -> None:
+    """Runs in each pool worker: Ctrl-C is the parent's to handle, and die with the parent."""
+    global _frame_counter
+    _frame_counter = counter
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if sys.platform.startswith("linux"):
+        try:
+            import ctypes
+
+            # PR_SET_PDEATHSIG = 1: a worker whose parent was killed (SIGKILL) is killed too.
+            ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)
+        except (OSError, AttributeError):
+            pass
+        if os.getppid() == 1:
+            os._exit(1)
+
+
+def _count_frames(n: int) -> None:
+    with _frame_counter.get_lock():
+        _frame_counter.value += n
+
+
+def _pool_task(args: tuple[GenerateSettings, int]) -> dataset.EncodedEpisode:
+    settings, index = args
+    return produce_episode(settings, index, _count_frames)
+
+
+def _pool_context() -> multiprocessing.context.BaseContext:
+    # fork starts workers without re-importing the main module (spawn would re-run an unguarded
+    # `python -m roguesim` entry point); spawn where fork is not available.
+    methods = multiprocessing.get_all_start_methods()
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
+def _run_pool(settings: GenerateSettings, todo: Sequence[int], workers: int,
+              write: Callable[[dataset.EncodedEpisode], None], bar: _Progress) -> None:
+    ctx = _pool_context()
+    counter = ctx.Value("q", 0)
+    pool = ctx.Pool(min(workers, len(todo)), initializer=_worker_init, initargs=(counter,))
+    shown = 0
+    try:
+        results: Iterator[dataset.EncodedEpisode] = pool.imap_unordered(
+            _pool_task, [(settings, i) for i in todo], chunksize=1)
+        remaining = len(todo)
+        while remaining:
+            try:
+                episode = results.next(timeout=0.25)  # type: ignore[call-arg]
+            except multiprocessing.TimeoutError:
+                episode = None
+            value = counter.value
+            bar.frames(value - shown)
+            shown = value
+            if episode is not None:
+                write(episode)
+                bar.episode_done()
+                remaining -= 1
+        pool.close()
+    except BaseException:
+        # Interrupted or failed: stop every worker now; nothing they computed is half-written.
+        pool.terminate()
+        raise
+    finally:
+        pool.join()
+
+
+# ------------------------------------------------------------------------------------------ Ray
+
+def _import_ray() -> Any:
+    try:
+        import ray
+    except ImportError:
+        raise RoguesimError("--backend ray needs Ray, which is not installed: pip install 'roguesim[ray]' "
+                            "(or pip install 'ray>=2.9,<3')") from None
+    return ray
+
+
+def _run_ray(ray: Any, settings: GenerateSettings, todo: Sequence[int], workers: int,
+             write: Callable[[dataset.EncodedEpisode], None], bar: _Progress) -> None:
+    """Episodes as Ray tasks; results come back to this process, which writes them (no shared disk)."""
+    started = False
+    if not ray.is_initialized():
+        # ray.init() joins the cluster named by RAY_ADDRESS, or starts a local one.
+        if os.environ.get("RAY_ADDRESS"):
+            ray.init()
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False)
+        started = True
+    task = ray.remote(num_cpus=1, max_retries=2)(produce_episode)
+    # Keep a bounded number of episodes in flight so finished ones do not pile up in the object store.
+    in_flight = max(workers, int(ray.cluster_resources().get("CPU", workers))) * 2
+    queue = list(todo)
+    pending: list[Any] = []
+    try:
+        while queue or pending:
+            while queue and len(pending) < in_flight:
+                pending.append(task.remote(settings, queue.pop(0)))
+            done, pending = ray.wait(pending, num_returns=1, timeout=0.5)
+            for ref in done:
+                write(ray.get(ref))
+                bar.episode_done()
+    except BaseException:
+        for ref in pending:
+            ray.cancel(ref, force=True)
+        raise
+    finally:
+        if started:
+            ray.shutdown()
