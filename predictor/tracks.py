@@ -52,8 +52,8 @@ class Track:
 
     @property
     def duration(self) -> float:
-        """Seconds from the first to the last sample."""
-        return self.dt * max(len(self) - 1, 0)
+        """Seconds covered, counting each sample as dt (30 samples at 10 Hz = 3 s)."""
+        return self.dt * len(self)
 
     def differences(self) -> np.ndarray:
         """Differential samples u_t = p_t - p_{t-1}, shape (T-1, 2) (paper eq. 1)."""

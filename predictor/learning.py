@@ -1,0 +1,203 @@
+"""The learning rule (paper eqs. 12-19 as restated in mnn.md): a NumPy reference and a numba kernel.
+
+One update per sample with teacher forcing: the input is the observed u_{t-1}, the target u_t.
+Sastry's truncated gradients (no back-propagation through time):
+
+    e^L      = n^L(t) - d
+    e^h      = g'(m^h(t)) * (W_h e^L)
+    W_h     -= eta * outer(n^h(t), e^L)        F_h -= eta * outer(v^h(t), e^L)
+    W_i     -= eta * outer(n^i(t), e^h)        F_i -= eta * outer(v^i(t), e^h)
+    alpha^h -= eta' * (F_h e^L)      * (n^h(t-1) - v^h(t-1))
+    alpha^i -= eta' * (F_i e^h)      * (n^i(t-1) - v^i(t-1))
+    alpha^L -= eta' * (beta * e^L)   * (n^L(t-1) - v^L(t-1))
+    beta    -= eta' * e^L * v^L(t)
+    clip alpha, beta to [0, 1]
+
+Reading chosen where the paper is silent: every gradient is evaluated with the parameters as they
+were before this sample (a simultaneous update), and the memory state is reset to zero at the
+start of each pass over a track, followed by `warmup` forward-only presentations of the track's
+first difference (the paper's "initial values ... fed multiple times" so the memories settle).
+
+Both implementations share one signature and work in place on the parameter arrays:
+    fn(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, x, starts, lengths, order,
+       warmup, eta, eta_mem, sse) -> number of updates
+where x (N, 2) holds every track's normalised differences back to back, track k is
+x[starts[k] : starts[k] + lengths[k]], `order` lists the tracks to pass over in turn, and the
+per-axis sum of squared one-step errors is added into sse (2,).
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+
+def train_reference(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, x, starts, lengths,
+                    order, warmup, eta, eta_mem, sse) -> int:
+    """The learning rule in plain NumPy, one vectorised update per sample (slow; the reference)."""
+    H = W_i.shape[1]
+    updates = 0
+    for k in order:
+        u = x[starts[k]: starts[k] + lengths[k]]
+        n_i, v_i = np.zeros(2), np.zeros(2)
+        n_h, v_h = np.zeros(H), np.zeros(H)
+        n_L, v_L = np.zeros(2), np.zeros(2)
+        presented = [u[0]] * warmup  # forward-only warm-up, then the teacher-forced pass
+        for t in range(len(presented) + len(u) - 1):
+            inp = presented[t] if t < warmup else u[t - warmup]
+            new_v_i = alpha_i * n_i + (1.0 - alpha_i) * v_i
+            new_v_h = alpha_h * n_h + (1.0 - alpha_h) * v_h
+            new_v_L = alpha_L * n_L + (1.0 - alpha_L) * v_L
+            th = np.tanh((inp @ W_i + new_v_i @ F_i) / a)
+            new_n_h = a * th
+            new_n_L = new_n_h @ W_h + new_v_h @ F_h + beta * new_v_L
+            if t >= warmup:
+                d = u[t - warmup + 1]
+                e_L = new_n_L - d
+                sse += e_L * e_L
+                e_h = (1.0 - th * th) * (W_h @ e_L)
+                d_alpha_h = (F_h @ e_L) * (n_h - v_h)
+                d_alpha_i = (F_i @ e_h) * (n_i - v_i)
+                d_alpha_L = beta * e_L * (n_L - v_L)
+                d_beta = e_L * new_v_L
+                W_h -= eta * np.outer(new_n_h, e_L)
+                F_h -= eta * np.outer(new_v_h, e_L)
+                W_i -= eta * np.outer(inp, e_h)
+                F_i -= eta * np.outer(new_v_i, e_h)
+                alpha_h[:] = np.clip(alpha_h - eta_mem * d_alpha_h, 0.0, 1.0)
+                alpha_i[:] = np.clip(alpha_i - eta_mem * d_alpha_i, 0.0, 1.0)
+                alpha_L[:] = np.clip(alpha_L - eta_mem * d_alpha_L, 0.0, 1.0)
+                beta[:] = np.clip(beta - eta_mem * d_beta, 0.0, 1.0)
+                updates += 1
+            n_i, v_i = inp.copy(), new_v_i
+            n_h, v_h = new_n_h, new_v_h
+            n_L, v_L = new_n_L, new_v_L
+    return updates
+
+
+# The numba kernel is generated as straight-line scalar code for a given hidden size H: every
+# weight, memory coefficient and state value lives in a local variable, so LLVM keeps them in
+# registers across the per-sample loop (about 2x faster than the same rule over small arrays).
+# The hidden tanh is an inlined Cephes-style evaluation (rational for |z| < 0.625, exp beyond),
+# within 4e-16 of np.tanh, because libm's tanh call dominated the per-sample cost.
+_TANH_SOURCE = '''
+def _tanh(z):
+    az = abs(z)
+    if az < 0.625:
+        s = z * z
+        p = (-9.64399179425052238628e-1 * s - 9.92877231001918586564e1) * s - 1.61468768441708447952e3
+        q = ((s + 1.12811678491632931402e2) * s + 2.23548839060100448583e3) * s + 4.84406305325125486048e3
+        return z + z * (s * p / q)
+    if az > 22.0:
+        return 1.0 if z > 0.0 else -1.0
+    r = 1.0 - 2.0 / (np.exp(2.0 * az) + 1.0)
+    return r if z > 0.0 else -r
+'''
+
+def _kernel_source(H: int) -> str:
+    """Python source of the learning-rule kernel unrolled for H hidden neurons."""
+    P, J = range(2), range(H)  # input/output index p (2 of each), hidden index j
+    lines: list[str] = []
+
+    def emit(depth: int, *statements: str) -> None:
+        lines.extend("    " * depth + st for st in statements)
+
+    emit(0, "def kernel(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, x, starts, "
+            "lengths, order, warmup, eta, eta_mem, sse):")
+    # Parameters into locals.
+    for p in P:
+        for j in J:
+            emit(1, f"wi{p}_{j} = W_i[{p}, {j}]", f"fi{p}_{j} = F_i[{p}, {j}]",
+                 f"wh{j}_{p} = W_h[{j}, {p}]", f"fh{j}_{p} = F_h[{j}, {p}]")
+        emit(1, f"ai{p} = alpha_i[{p}]", f"aL{p} = alpha_L[{p}]", f"b{p} = beta[{p}]")
+    emit(1, *(f"ah{j} = alpha_h[{j}]" for j in J))
+    emit(1, "inv_a = 1.0 / a", "sse0 = 0.0", "sse1 = 0.0", "updates = 0")
+    emit(1, "for visit in range(order.shape[0]):")
+    emit(2, "k = order[visit]", "s0 = starts[k]", "length = lengths[k]")
+    # Fresh memories at the start of each pass over a track.
+    for p in P:
+        emit(2, f"ni{p} = 0.0", f"vi{p} = 0.0", f"nL{p} = 0.0", f"vL{p} = 0.0")
+    for j in J:
+        emit(2, f"nh{j} = 0.0", f"vh{j} = 0.0")
+    emit(2, "for t in range(warmup + length - 1):")
+    emit(3, "row = s0 if t < warmup else s0 + t - warmup", "x0 = x[row, 0]", "x1 = x[row, 1]")
+    # Forward pass.
+    for p in P:
+        emit(3, f"nvi{p} = ai{p} * ni{p} + (1.0 - ai{p}) * vi{p}",
+             f"nvL{p} = aL{p} * nL{p} + (1.0 - aL{p}) * vL{p}")
+    for j in J:
+        emit(3, f"nvh{j} = ah{j} * nh{j} + (1.0 - ah{j}) * vh{j}",
+             f"th{j} = _tanh(((x0 * wi0_{j} + x1 * wi1_{j}) "
+             f"+ (nvi0 * fi0_{j} + nvi1 * fi1_{j})) * inv_a)",
+             f"nnh{j} = a * th{j}")
+    for p in P:
+        w_sum = " + ".join(f"nnh{j} * wh{j}_{p}" for j in J)
+        f_sum = " + ".join(f"nvh{j} * fh{j}_{p}" for j in J)
+        emit(3, f"nnL{p} = ({w_sum}) + ({f_sum}) + b{p} * nvL{p}")
+    # Learning update (skipped during the warm-up presentations).
+    emit(3, "if t >= warmup:")
+    emit(4, "drow = s0 + t - warmup + 1", "eL0 = nnL0 - x[drow, 0]", "eL1 = nnL1 - x[drow, 1]",
+         "sse0 += eL0 * eL0", "sse1 += eL1 * eL1")
+    for j in J:
+        emit(4, f"eh{j} = (1.0 - th{j} * th{j}) * (wh{j}_0 * eL0 + wh{j}_1 * eL1)",
+             f"dah{j} = (fh{j}_0 * eL0 + fh{j}_1 * eL1) * (nh{j} - vh{j})")
+    for p in P:
+        fe_sum = " + ".join(f"fi{p}_{j} * eh{j}" for j in J)
+        emit(4, f"dai{p} = ({fe_sum}) * (ni{p} - vi{p})",
+             f"daL{p} = b{p} * eL{p} * (nL{p} - vL{p})", f"db{p} = eL{p} * nvL{p}")
+    for j in J:
+        for p in P:
+            emit(4, f"wh{j}_{p} -= eta * (nnh{j} * eL{p})", f"fh{j}_{p} -= eta * (nvh{j} * eL{p})",
+                 f"wi{p}_{j} -= eta * (x{p} * eh{j})", f"fi{p}_{j} -= eta * (nvi{p} * eh{j})")
+        emit(4, f"ah{j} = min(max(ah{j} - eta_mem * dah{j}, 0.0), 1.0)")
+    for p in P:
+        emit(4, f"ai{p} = min(max(ai{p} - eta_mem * dai{p}, 0.0), 1.0)",
+             f"aL{p} = min(max(aL{p} - eta_mem * daL{p}, 0.0), 1.0)",
+             f"b{p} = min(max(b{p} - eta_mem * db{p}, 0.0), 1.0)")
+    emit(4, "updates += 1")
+    # Advance the state.
+    for p in P:
+        emit(3, f"ni{p} = x{p}", f"vi{p} = nvi{p}", f"nL{p} = nnL{p}", f"vL{p} = nvL{p}")
+    for j in J:
+        emit(3, f"nh{j} = nnh{j}", f"vh{j} = nvh{j}")
+    # Locals back into the caller's arrays.
+    for p in P:
+        for j in J:
+            emit(1, f"W_i[{p}, {j}] = wi{p}_{j}", f"F_i[{p}, {j}] = fi{p}_{j}",
+                 f"W_h[{j}, {p}] = wh{j}_{p}", f"F_h[{j}, {p}] = fh{j}_{p}")
+        emit(1, f"alpha_i[{p}] = ai{p}", f"alpha_L[{p}] = aL{p}", f"beta[{p}] = b{p}")
+    emit(1, *(f"alpha_h[{j}] = ah{j}" for j in J))
+    emit(1, "sse[0] += sse0", "sse[1] += sse1", "return updates")
+    return "\n".join(lines) + "\n"
+
+
+_JIT: dict[int, Callable] = {}
+
+# Reassociation and contraction (FMA) only; no nnan/ninf, so a diverging run still yields NaNs
+# that the caller detects instead of undefined clipping.
+_FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+
+def train_numba(hidden: int) -> Callable:
+    """The learning rule compiled with numba for `hidden` neurons (compiled once per process)."""
+    if hidden not in _JIT:
+        import numba
+
+        namespace: dict = {"np": np}
+        exec(_TANH_SOURCE, namespace)
+        namespace["_tanh"] = numba.njit(inline="always")(namespace["_tanh"])
+        exec(_kernel_source(hidden), namespace)
+        _JIT[hidden] = numba.njit(fastmath=_FASTMATH)(namespace["kernel"])
+    return _JIT[hidden]
+
+
+def kernel(backend: str, hidden: int) -> Callable:
+    """The learning-rule implementation for a backend name ("numba" or "numpy") and hidden size."""
+    if backend == "numba":
+        return train_numba(hidden)
+    if backend == "numpy":
+        return train_reference
+    from predictor.errors import PredictorError
+
+    raise PredictorError(f"setting backend: {backend!r}, expected 'numba' or 'numpy'")

@@ -1,0 +1,188 @@
+"""Loader for NGSIM vehicle-trajectory files (the public CSV layout, or the original headerless .txt).
+
+Conversions: feet -> metres; road frame x = Local_Y (along the road, direction of travel),
+y = Local_X (across it), as highway-env uses; 10 Hz (dt = 0.1 s). Rows are sorted by
+(Location, Vehicle_ID, Frame_ID); repeated (Location, Vehicle_ID, Frame_ID) rows are dropped
+(first kept); a vehicle's track is split wherever Frame_ID jumps. Keys look like
+"us101-dev.csv:veh=123:part=0" (with ":loc=NAME" after the file name when a file holds several
+locations), and meta["vehicle"] = "us101-dev.csv:veh=123" groups a vehicle's parts for splits.
+"""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from predictor.errors import PredictorError
+from predictor.tracks import Track
+
+FEET = 0.3048
+NGSIM_DT = 0.1
+REQUIRED = ("Vehicle_ID", "Frame_ID", "Local_X", "Local_Y")
+# Column order of the original headerless NGSIM .txt files (US-101, I-80).
+TXT_COLUMNS = ("Vehicle_ID", "Frame_ID", "Total_Frames", "Global_Time", "Local_X", "Local_Y",
+               "Global_X", "Global_Y", "v_Length", "v_Width", "v_Class", "v_Vel", "v_Acc",
+               "Lane_ID", "Preceding", "Following", "Space_Headway", "Time_Headway")
+
+
+@dataclass
+class NGSIMData:
+    """Tracks read from one NGSIM file, with counts of what the loader dropped."""
+
+    path: str
+    tracks: list[Track]
+    rows: int  # data rows read
+    duplicate_rows: int  # repeated (location, vehicle, frame) rows dropped
+    skipped_short: int  # track parts shorter than min_duration
+    vehicles: int  # distinct vehicles with at least one kept track
+    sha256: str = ""
+    locations: list[str] = field(default_factory=list)
+
+    def provenance(self) -> dict:
+        """What identifies this file in a weights file's provenance."""
+        return {"name": Path(self.path).name, "sha256": self.sha256, "rows": self.rows,
+                "locations": self.locations}
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _read_columns(path: Path) -> tuple[dict[str, list[str]], int]:
+    """The needed columns as lists of strings, and the line number of the first data row."""
+    with open(path, newline="", encoding="utf-8-sig") as fh:
+        first = fh.readline()
+        if not first.strip():
+            raise PredictorError(f"{path}: empty file, expected NGSIM trajectory rows")
+        fh.seek(0)
+        has_header = any(ch.isalpha() for ch in first.split(",")[0].split()[0])
+        if "," in first:
+            rows = csv.reader(fh)
+        else:
+            rows = (line.split() for line in fh)
+        if has_header:
+            header = [h.strip() for h in next(rows)]
+            first_line = 2
+        else:
+            header = list(TXT_COLUMNS)
+            first_line = 1
+        lookup = {h.lower(): i for i, h in enumerate(header)}
+        wanted = list(REQUIRED) + [c for c in ("Location", "Global_Time") if c.lower() in lookup]
+        for name in REQUIRED:
+            if name.lower() not in lookup:
+                raise PredictorError(f"{path}: missing column {name!r} "
+                                     f"(found: {', '.join(header[:30])})")
+        index = [lookup[c.lower()] for c in wanted]
+        width = max(index) + 1
+        columns: dict[str, list[str]] = {c: [] for c in wanted}
+        appenders = [columns[c].append for c in wanted]
+        for line_no, row in enumerate(rows, start=first_line):
+            if not row:
+                continue
+            if len(row) < width:
+                raise PredictorError(f"{path}: line {line_no}: {len(row)} fields, expected at "
+                                     f"least {width} (column {wanted[index.index(max(index))]!r})")
+            for append, i in zip(appenders, index):
+                append(row[i])
+    if not columns["Vehicle_ID"]:
+        raise PredictorError(f"{path}: no data rows")
+    return columns, first_line
+
+
+def _numbers(path: Path, name: str, values: list[str], first_line: int, integer: bool
+             ) -> np.ndarray:
+    try:
+        arr = np.array(values, dtype=np.float64)
+    except ValueError:
+        arr = None
+    if arr is not None and np.all(np.isfinite(arr)) and (not integer or np.all(arr == np.round(arr))):
+        return arr.astype(np.int64) if integer else arr
+    for i, text in enumerate(values):  # find the first offending value to name it
+        try:
+            value = float(text)
+        except ValueError:
+            raise PredictorError(f"{path}: line {first_line + i}: column {name!r} value "
+                                 f"{text!r} is not a number")
+        if not np.isfinite(value):
+            raise PredictorError(f"{path}: line {first_line + i}: column {name!r} value "
+                                 f"{text!r} is not finite")
+        if integer and value != round(value):
+            raise PredictorError(f"{path}: line {first_line + i}: column {name!r} value "
+                                 f"{text!r} is not an integer")
+    raise PredictorError(f"{path}: column {name!r} could not be read")  # pragma: no cover
+
+
+def load_ngsim(path: str | os.PathLike, *, min_duration: float = 8.0,
+               location: str | None = None) -> NGSIMData:
+    """Read an NGSIM trajectory file into tracks; parts shorter than min_duration s are skipped."""
+    path = Path(path)
+    if not path.is_file():
+        raise PredictorError(f"NGSIM file {path} does not exist")
+    columns, first_line = _read_columns(path)
+    vehicle = _numbers(path, "Vehicle_ID", columns["Vehicle_ID"], first_line, integer=True)
+    frame = _numbers(path, "Frame_ID", columns["Frame_ID"], first_line, integer=True)
+    local_x = _numbers(path, "Local_X", columns["Local_X"], first_line, integer=False)
+    local_y = _numbers(path, "Local_Y", columns["Local_Y"], first_line, integer=False)
+    loc_names = np.array([s.strip() for s in columns.get("Location", [""] * len(vehicle))])
+    if location is not None:
+        keep = loc_names == location
+        if not np.any(keep):
+            found = ", ".join(sorted(set(loc_names.tolist())))
+            raise PredictorError(f"{path}: column 'Location' has no value {location!r} "
+                                 f"(found: {found})")
+        vehicle, frame, local_x, local_y, loc_names = (
+            vehicle[keep], frame[keep], local_x[keep], local_y[keep], loc_names[keep])
+    rows = int(vehicle.size)
+    locations, loc_code = np.unique(loc_names, return_inverse=True)
+    order = np.lexsort((frame, vehicle, loc_code))
+    vehicle, frame, loc_code = vehicle[order], frame[order], loc_code[order]
+    positions = np.stack([local_y[order], local_x[order]], axis=1) * FEET
+    same = (np.diff(loc_code) == 0) & (np.diff(vehicle) == 0)
+    duplicate = np.concatenate([[False], same & (np.diff(frame) == 0)])
+    n_duplicates = int(duplicate.sum())
+    if n_duplicates:
+        keep = ~duplicate
+        vehicle, frame, loc_code, positions = (
+            vehicle[keep], frame[keep], loc_code[keep], positions[keep])
+    # A new part starts at a new vehicle (or location) or wherever Frame_ID does not advance by 1.
+    new_vehicle = np.concatenate([[True], (np.diff(loc_code) != 0) | (np.diff(vehicle) != 0)])
+    new_part = new_vehicle | np.concatenate([[True], np.diff(frame) != 1])
+    bounds = np.flatnonzero(np.concatenate([new_part, [True]]))
+    # A track of N samples counts as N * dt seconds (30 samples = "3 s"), as windows do.
+    min_samples = max(int(np.ceil(min_duration / NGSIM_DT - 1e-9)), 2)
+    name = path.name
+    several = len(locations) > 1
+    tracks: list[Track] = []
+    skipped = 0
+    part_of: dict[tuple[int, int], int] = {}
+    for start, stop in zip(bounds[:-1], bounds[1:]):
+        veh, code = int(vehicle[start]), int(loc_code[start])
+        part = part_of.get((code, veh), 0)
+        part_of[(code, veh)] = part + 1
+        if stop - start < min_samples:
+            skipped += 1
+            continue
+        prefix = f"{name}:loc={locations[code]}" if several else name
+        tracks.append(Track(
+            key=f"{prefix}:veh={veh}:part={part}", positions=positions[start:stop],
+            dt=NGSIM_DT, t0=float(frame[start]) * NGSIM_DT,
+            meta={"vehicle": f"{prefix}:veh={veh}", "vehicle_id": veh,
+                  "location": str(locations[code]), "first_frame": int(frame[start]),
+                  "source": name},
+        ))
+    if not tracks:
+        raise PredictorError(f"{path}: no track is at least {min_duration:g} s long "
+                             f"({skipped} shorter track parts skipped)")
+    return NGSIMData(path=str(path), tracks=tracks, rows=rows, duplicate_rows=n_duplicates,
+                     skipped_short=skipped, vehicles=len({t.vehicle for t in tracks}),
+                     sha256=file_sha256(path), locations=[str(s) for s in locations])

@@ -1,0 +1,94 @@
+"""Evaluation windows (3 s history + 5 s horizon at the data's own rate) and the vehicle-level split."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from predictor.errors import PredictorError
+from predictor.tracks import Track
+
+HISTORY_S = 3.0
+HORIZON_S = 5.0
+
+
+def steps_for(seconds: float, dt: float, what: str) -> int:
+    """Number of samples spanning `seconds` at `dt`; it must be a whole number."""
+    steps = seconds / dt
+    if seconds <= 0 or abs(steps - round(steps)) > 1e-6:
+        raise PredictorError(f"{what} {seconds:g} s is not a positive whole number of "
+                             f"{dt:g} s steps")
+    return int(round(steps))
+
+
+@dataclass
+class Windows:
+    """Aligned windows: `history` (n, h, 2) known positions, `future` (n, f, 2) the truth."""
+
+    history: np.ndarray
+    future: np.ndarray
+    track_index: np.ndarray  # (n,) index into `tracks`
+    tracks: list[Track]
+    dt: float
+
+    def __len__(self) -> int:
+        return int(self.history.shape[0])
+
+    @property
+    def vehicles(self) -> list[str]:
+        """Distinct vehicles the windows come from."""
+        return sorted({self.tracks[i].vehicle for i in np.unique(self.track_index)})
+
+
+def make_windows(tracks: Sequence[Track], history_s: float = HISTORY_S,
+                 horizon_s: float = HORIZON_S, stride: int = 1) -> Windows:
+    """Every window (stride `stride` samples) of h known and f future positions of every track.
+
+    h = history_s / dt known positions (3 s at 10 Hz = 30 samples, 29 differences), f =
+    horizon_s / dt positions after the last known one (mnn.md's convention, which reproduces the
+    dataset README's CV figures), so a track needs h + f samples ("8 s") to give a window.
+    """
+    tracks = list(tracks)
+    if not tracks:
+        raise PredictorError("windows: no tracks given")
+    dts = sorted({round(t.dt, 9) for t in tracks})
+    if len(dts) != 1:
+        raise PredictorError(f"windows: tracks have different dt {dts}")
+    dt = float(tracks[0].dt)
+    h = steps_for(history_s, dt, "history")
+    f = steps_for(horizon_s, dt, "horizon")
+    if int(stride) < 1:
+        raise PredictorError(f"windows: stride {stride!r}, expected >= 1")
+    span = h + f
+    hist, fut, index = [], [], []
+    for i, track in enumerate(tracks):
+        if len(track) < span:
+            continue
+        w = np.lib.stride_tricks.sliding_window_view(track.positions, span, axis=0)[::stride]
+        w = np.moveaxis(w, -1, 1)  # (n, span, 2)
+        hist.append(w[:, :h])
+        fut.append(w[:, h:])
+        index.append(np.full(w.shape[0], i, dtype=np.int64))
+    if not hist:
+        raise PredictorError(f"windows: no track spans {history_s:g} s + {horizon_s:g} s "
+                             f"({span} samples at {dt:g} s)")
+    return Windows(history=np.concatenate(hist), future=np.concatenate(fut),
+                   track_index=np.concatenate(index), tracks=tracks, dt=dt)
+
+
+def split_by_vehicle(tracks: Sequence[Track], test_fraction: float, seed: int
+                     ) -> tuple[list[Track], list[Track]]:
+    """Deterministic seeded split: every track of a vehicle lands on the same side (train, test)."""
+    if not 0.0 <= float(test_fraction) <= 1.0:
+        raise PredictorError(f"test fraction {test_fraction!r}, expected between 0 and 1")
+    vehicles = sorted({t.vehicle for t in tracks})
+    n_test = int(round(float(test_fraction) * len(vehicles)))
+    if 0.0 < test_fraction < 1.0:
+        n_test = min(max(n_test, 1), len(vehicles) - 1)  # keep both sides non-empty
+    order = np.random.default_rng(int(seed)).permutation(len(vehicles))
+    test_vehicles = {vehicles[i] for i in order[:n_test]}
+    train = [t for t in tracks if t.vehicle not in test_vehicles]
+    test = [t for t in tracks if t.vehicle in test_vehicles]
+    return train, test
