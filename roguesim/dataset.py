@@ -268,8 +268,14 @@ def encode_episode(index: int, table: pa.Table, metadata: Mapping[str, Any], fmt
 
 def write_encoded_episode(directory: str | os.PathLike[str], episode: EncodedEpisode) -> None:
     """Write an encoded episode: data file first, then the metadata file that marks it complete."""
-    atomic_write_bytes(data_path(directory, episode.index, episode.fmt), episode.data)
-    atomic_write_bytes(metadata_path(directory, episode.index), episode.metadata)
+    data_file = data_path(directory, episode.index, episode.fmt)
+    atomic_write_bytes(data_file, episode.data)
+    try:
+        atomic_write_bytes(metadata_path(directory, episode.index), episode.metadata)
+    except BaseException:
+        # Interrupted between the two renames: take the data file back so no episode is half there.
+        data_file.unlink(missing_ok=True)
+        raise
 
 
 def write_episode(directory: str | os.PathLike[str], index: int, table: pa.Table,

@@ -402,6 +402,10 @@ def generate_dataset(out: str | os.PathLike[str], settings: GenerateSettings, wo
     prepare_directory(out, settings, resume)
     todo = [i for i in range(settings.episodes) if not (resume and _verified_complete(out, i, settings.fmt))]
     skipped = settings.episodes - len(todo)
+    for index in todo:
+        # An episode about to be (re)written is not complete: drop any stale metadata first, so an
+        # interruption cannot leave old metadata beside new data.
+        dataset.metadata_path(out, index).unlink(missing_ok=True)
     totals = {"rows": 0, "bytes": 0}
 
     def write(episode: dataset.EncodedEpisode) -> None:
