@@ -90,6 +90,7 @@ def scenario_defaults() -> dict:
         "recycle_margin": 50.0,  # how far beyond that stretch a vehicle goes before it is recycled [m]
         "vehicle_mix": default_vehicle_mix(),
         "rogue": default_rogue_config(),
+        "fast": True,  # False: highway-env's stock Road, lanes, IDMVehicle and Kinematics observation
         "prediction": None,  # online-prediction settings, read by envs.online
     }
 
@@ -174,7 +175,7 @@ def validate(config: Mapping) -> None:
         _fail("initial_lane_id", ego_lane, f"expected None or a lane id in [0, {lanes - 1}]")
     if config.get("controlled_vehicles", 1) != 1:
         _fail("controlled_vehicles", config["controlled_vehicles"], "the scenario has exactly one ego vehicle")
-    for key in ("ego_autopilot", "terminate_on_ego_crash"):
+    for key in ("ego_autopilot", "terminate_on_ego_crash", "fast"):
         if not isinstance(config[key], bool):
             _fail(key, config[key], "expected true or false")
     if _number("speed_limit", config["speed_limit"]) <= 0:

@@ -7,12 +7,15 @@ from typing import Any, Mapping
 
 import numpy as np
 from highway_env.envs.common.action import Action
+from highway_env.envs.common.observation import KinematicObservation
 from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
 from envs.config import VEHICLE_CLASSES, check_keys, merge_nested, scenario_defaults, validate
-from envs.vehicles import STOCK_CLASSES, apply_class, label
+from envs.fast_observation import FastKinematicObservation
+from envs.fast_road import FastRoad, fast_straight_road_network
+from envs.vehicles import apply_class, label, vehicle_classes
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
 _DROPPED_KEYS = ("vehicles_count", "ego_spacing", "vehicles_density", "other_vehicles_type")
@@ -90,11 +93,11 @@ class RogueHighwayEnv(HighwayEnv):
         return self.config["traffic_length"] / 2 + self.config["recycle_margin"] + 50.0
 
     def _create_road(self) -> None:
-        """A straight road of `lanes_count` lanes at `speed_limit`."""
-        network = RoadNetwork.straight_road_network(
-            self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"]
-        )
-        self.road = Road(
+        """A straight road of `lanes_count` lanes at `speed_limit` (fast or stock classes)."""
+        fast = self.config["fast"]
+        build = fast_straight_road_network if fast else RoadNetwork.straight_road_network
+        network = build(self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"])
+        self.road = (FastRoad if fast else Road)(
             network=network,
             np_random=self.np_random,
             record_history=self.config["show_trajectories"],
@@ -103,7 +106,13 @@ class RogueHighwayEnv(HighwayEnv):
         self.road.rogue_events = []
 
     def _vehicle_classes(self) -> dict[str, type]:
-        return STOCK_CLASSES
+        return vehicle_classes(self.config["fast"])
+
+    def define_spaces(self) -> None:
+        """AbstractEnv.define_spaces; the fast scenario observes Kinematics without pandas."""
+        super().define_spaces()
+        if self.config["fast"] and type(self.observation_type) is KinematicObservation:
+            self.observation_type = FastKinematicObservation(self, **self.config["observation"])
 
     def _create_vehicles(self) -> None:
         """Place the ego and the traffic on regular per-lane slots (jittered) around the ego."""

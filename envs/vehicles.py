@@ -12,6 +12,7 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from envs.config import VehicleClass
+from envs.fast_vehicle import FastIDMVehicle
 
 
 def draw(rng: np.random.Generator, value: float | Sequence[float]) -> float:
@@ -222,3 +223,9 @@ ZigZagVehicle = STOCK_CLASSES["zigzag"]
 CutInVehicle = STOCK_CLASSES["cutin"]
 SpeedingVehicle = STOCK_CLASSES["speeding"]
 TailgatingVehicle = STOCK_CLASSES["tailgating"]
+FAST_CLASSES = _family(FastIDMVehicle, "Fast")
+
+
+def vehicle_classes(fast: bool) -> dict[str, type[IDMVehicle]]:
+    """Behaviour name ("normal" or a rogue label) to class: on FastIDMVehicle or on stock IDMVehicle."""
+    return FAST_CLASSES if fast else STOCK_CLASSES

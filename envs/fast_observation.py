@@ -1,0 +1,101 @@
+"""highway-env's Kinematics observation computed on arrays, without pandas (same float32 values)."""
+
+from __future__ import annotations
+
+import numpy as np
+from highway_env.envs.common.observation import KinematicObservation
+from highway_env.road.lane import AbstractLane
+from highway_env.vehicle.kinematics import Vehicle
+
+from envs.fast_road import FastStraightLane
+
+# Features this path computes; any other feature falls back to the stock (pandas) path.
+_FEATURES = {"presence", "x", "y", "vx", "vy", "heading", "cos_h", "sin_h"}
+_RELATIVE = ("x", "y", "vx", "vy")
+
+
+class FastKinematicObservation(KinematicObservation):
+    """KinematicObservation.observe on NumPy arrays; falls back to it for what it does not cover."""
+
+    def _covered(self) -> bool:
+        observer = self.observer_vehicle
+        return (
+            set(self.features) <= _FEATURES
+            and self.vehicles_count >= 2
+            and isinstance(observer.lane, FastStraightLane)
+            and observer.lane.aligned
+            and not self.env.road.objects  # RoadObject.to_dict has no "heading": leave obstacles to pandas
+        )
+
+    def observe(self) -> np.ndarray:
+        if not self.env.road:
+            return np.zeros(self.space().shape)
+        if not self._covered():
+            return super().observe()
+        observer = self.observer_vehicle
+        road = self.env.road
+        # Road.close_objects_to: within PERCEPTION_DISTANCE, ahead unless see_behind, sorted by |lane distance|.
+        candidates = [v for v in road.vehicles if v is not observer]
+        rows = self._table([observer] + candidates)
+        ego, others = rows[0], rows[1:]
+        if len(candidates):
+            delta = others[:, 0:2] - ego[0:2]
+            dist = np.sqrt(np.vecdot(delta, delta))  # == np.linalg.norm row by row (fused dot)
+            lane = observer.lane
+            lane_dist = (others[:, 0] - lane.sx) - (ego[0] - lane.sx)
+            ahead = -2 * observer.LENGTH < lane_dist
+            keep = dist < self.env.PERCEPTION_DISTANCE
+            if not self.see_behind:
+                keep &= ahead
+            idx = np.flatnonzero(keep)
+            if self.order == "sorted":
+                idx = idx[np.argsort(np.abs(lane_dist[idx]), kind="stable")]
+            idx = idx[: self.vehicles_count - 1]
+            others = others[idx]
+            if not self.absolute:
+                others[:, :4] -= ego[:4]
+            table = np.vstack([ego[None, :], others])
+        else:
+            table = ego[None, :]
+        columns = {
+            "x": table[:, 0],
+            "y": table[:, 1],
+            "vx": table[:, 2],
+            "vy": table[:, 3],
+            "heading": table[:, 4],
+            "cos_h": table[:, 5],
+            "sin_h": table[:, 6],
+        }
+        if self.normalize:
+            self._normalize(columns)
+        obs = np.zeros((self.vehicles_count, len(self.features)), dtype=np.float64)
+        for k, feature in enumerate(self.features):
+            obs[: table.shape[0], k] = 1.0 if feature == "presence" else columns[feature]
+        if self.order == "shuffled":
+            self.env.np_random.shuffle(obs[1:])
+        return obs.astype(self.space().dtype)
+
+    @staticmethod
+    def _table(objects: list) -> np.ndarray:
+        """Rows of x, y, vx, vy, heading, cos_h, sin_h as Vehicle.to_dict gives them."""
+        state = np.array(
+            [(o.position[0], o.position[1], o.heading, o.speed) for o in objects], dtype=np.float64
+        ).reshape(len(objects), 4)
+        cos_h, sin_h = np.cos(state[:, 2]), np.sin(state[:, 2])
+        speed = state[:, 3]
+        return np.stack([state[:, 0], state[:, 1], speed * cos_h, speed * sin_h, state[:, 2], cos_h, sin_h], axis=1)
+
+    def _normalize(self, columns: dict) -> None:
+        """KinematicObservation.normalize_obs on arrays (lmap, then clip to [-1, 1])."""
+        if not self.features_range:
+            side_lanes = self.env.road.network.all_side_lanes(self.observer_vehicle.lane_index)
+            self.features_range = {
+                "x": [-5.0 * Vehicle.MAX_SPEED, 5.0 * Vehicle.MAX_SPEED],
+                "y": [-AbstractLane.DEFAULT_WIDTH * len(side_lanes), AbstractLane.DEFAULT_WIDTH * len(side_lanes)],
+                "vx": [-2 * Vehicle.MAX_SPEED, 2 * Vehicle.MAX_SPEED],
+                "vy": [-2 * Vehicle.MAX_SPEED, 2 * Vehicle.MAX_SPEED],
+            }
+        for feature, f_range in self.features_range.items():
+            if feature in self.features and feature in columns:
+                value = -1 + (columns[feature] - f_range[0]) * (1 - -1) / (f_range[1] - f_range[0])
+                columns[feature] = np.clip(value, -1, 1) if self.clip else value
