@@ -15,6 +15,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from envs.config import VEHICLE_CLASSES, check_keys, merge_nested, scenario_defaults, validate
 from envs.fast_observation import FastKinematicObservation
 from envs.fast_road import FastRoad, fast_straight_road_network
+from envs.online import configured_predictor, default_prediction_config
 from envs.vehicles import apply_class, label, vehicle_classes
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
@@ -63,6 +64,7 @@ class RogueHighwayEnv(HighwayEnv):
         for key in _DROPPED_KEYS:
             config.pop(key, None)
         config.update(scenario_defaults())
+        config["prediction"] = default_prediction_config()  # read by envs/online.py
         return config
 
     def configure(self, config: dict | None) -> None:
@@ -282,8 +284,11 @@ class RogueHighwayEnv(HighwayEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
         obs, info = super().reset(seed=seed, options=options)
+        # Built from config["prediction"] (a hand-set predictor is kept); sees the first positions.
+        self.online_predictor = configured_predictor(self)
         if self.online_predictor is not None:
-            self.online_predictor.reset()
+            self.online_predictor.reset(self)
+            info.update(self.online_predictor.info())
         return obs, info
 
     def step(self, action: Action) -> tuple[Any, float, bool, bool, dict]:

@@ -1,0 +1,552 @@
+"""Online MNN look-ahead for every rogue vehicle, stepped with the simulation, with live accuracy.
+
+One `OnlinePredictor` owns the memory state of every tracked rogue vehicle as batched arrays (one
+row of the predictor's `(n_vehicles, ...)` state per vehicle and phase, see below). At every
+observation it feeds each vehicle's newly observed position difference into its running state
+with one `mnn_step` call for all vehicles, rolls a copy of the state forward over the horizon
+(the running state is never touched by the roll-out) and turns the predicted differences into
+world-frame positions: last observed position + cumulative sum.
+
+Rates. Observations arrive once per env step, every `obs_dt = 1 / policy_frequency` seconds; the
+network was trained at `params.dt`. The look-ahead is always reported on the observation grid
+(`obs_dt`, `obs_dt * 2`, ..., horizon; 100 points for 5 s at 20 Hz):
+- same rate: one state per vehicle, fed every observation, rolled out at that rate;
+- weights coarser by an integer factor k (e.g. NGSIM weights, 10 Hz, in the 20 Hz simulator): k
+  "phase" states per vehicle. Observation i feeds phase i mod k with the difference over k
+  observations, p(i) - p(i - k), so every phase sees a proper sequence at the weights' rate, and
+  each observation still yields a fresh look-ahead starting at the newest position. The roll-out
+  runs at the weights' rate and is linearly interpolated onto the observation grid (exact for
+  straight constant-speed motion).
+- weights finer by an integer factor s (e.g. 20 Hz weights with policy_frequency 10): each
+  observed difference is split into s equal sub-differences (the path between two observations is
+  taken as straight), the roll-out runs s times as many steps, every s-th point is reported.
+Any other ratio is refused (ConfigError naming both rates).
+
+Vehicles are tracked by `vehicle_id`: a new id gets a fresh state (warmed up with its first
+difference, `params.warmup` presentations, as in training), an id that leaves the road frees its
+slot, and a recycled vehicle has a new id, so states never mix. A vehicle is *ready* once it has
+`history` seconds of observations (3 s: 60 differences at 20 Hz); before that it is tracked and
+its state runs, but it has no look-ahead (NaN rows, `ready` False).
+
+Live accuracy: every ready vehicle's look-ahead at 1..5 s (and a constant-velocity prediction on
+the same vehicle, from the last observed difference) waits in a ring buffer until its horizon has
+passed, then is compared with where the vehicle really is. Running RMSE (field convention:
+sqrt of the mean squared displacement error over all predictions that matured) per horizon since
+the last reset. Predictions of a vehicle that leaves the road before its horizon are dropped.
+
+Memory is bounded: per-slot ring buffers of fixed length (no list grows with time); the number of
+slots grows only with the largest number of rogue vehicles on the road at once.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import os
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+from envs.errors import ConfigError
+from predictor import MNNParams, MNNState, PredictorError, load_weights, mnn_prime, mnn_rollout, mnn_step
+
+HORIZONS_S = (1.0, 2.0, 3.0, 4.0, 5.0)
+BACKENDS = ("numba", "numpy")
+# Observation grids and weight rates are compared with this relative tolerance (0.05 s vs 1/20).
+_RATE_TOL = 1e-6
+
+
+def default_prediction_config() -> dict:
+    """The scenario's default `config["prediction"]`: enabled, packaged default weights."""
+    return {
+        "enabled": True,
+        "weights": None,  # None: the packaged default (predictor.load_weights(None)); a name or a path
+        "horizon": 5.0,  # look-ahead [s]
+        "history": 3.0,  # observed history a vehicle needs before it gets a look-ahead [s]
+        "accuracy": True,  # keep predictions until their horizon and score them (live RMSE)
+        "backend": "numba",  # roll-out kernel: "numba" (fast) or "numpy" (predictor.mnn_rollout)
+    }
+
+
+def prediction_settings(value: Any) -> dict | None:
+    """`config["prediction"]` -> complete settings (defaults filled in), or None when disabled.
+
+    None or False disable prediction; True means the defaults; a mapping is merged over them.
+    """
+    if value is None or value is False:
+        return None
+    defaults = default_prediction_config()
+    if value is True:
+        return defaults
+    if not isinstance(value, Mapping):
+        raise ConfigError(f"config key 'prediction' = {value!r}: expected a mapping, true, false or null")
+    for key in value:
+        if key not in defaults:
+            near = difflib.get_close_matches(str(key), list(defaults), n=1, cutoff=0.5)
+            hint = f"; did you mean 'prediction.{near[0]}'?" if near else ""
+            raise ConfigError(f"unknown config key 'prediction.{key}'{hint}")
+    settings = {**defaults, **value}
+    if not isinstance(settings["enabled"], bool):
+        raise ConfigError(f"config key 'prediction.enabled' = {settings['enabled']!r}: expected true or false")
+    if not settings["enabled"]:
+        return None
+    for key in ("horizon", "history"):
+        v = settings[key]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise ConfigError(f"config key 'prediction.{key}' = {v!r}: expected a positive number of seconds")
+        settings[key] = float(v)
+    if not isinstance(settings["accuracy"], bool):
+        raise ConfigError(f"config key 'prediction.accuracy' = {settings['accuracy']!r}: expected true or false")
+    if settings["backend"] not in BACKENDS:
+        raise ConfigError(f"config key 'prediction.backend' = {settings['backend']!r}: expected one of {BACKENDS}")
+    w = settings["weights"]
+    if w is not None and not isinstance(w, (str, os.PathLike)):
+        raise ConfigError(f"config key 'prediction.weights' = {w!r}: expected null, a packaged name or a path")
+    return settings
+
+
+def load_prediction_weights(weights: str | os.PathLike | None) -> MNNParams:
+    """predictor.load_weights, its PredictorError turned into a ConfigError naming the config key."""
+    try:
+        return load_weights(weights)
+    except PredictorError as exc:
+        if weights is None:
+            raise ConfigError(f"config key 'prediction.weights' = null (the packaged default): {exc}; "
+                              f"name other weights, e.g. {{'prediction': {{'weights': 'ngsim'}}}}, or "
+                              f"disable prediction with {{'prediction': {{'enabled': False}}}}") from None
+        raise ConfigError(f"config key 'prediction.weights' = {os.fspath(weights)!r}: {exc}") from None
+
+
+# ---- roll-out kernels ------------------------------------------------------------------------
+
+
+def _rollout_positions_numpy(params: MNNParams, state: MNNState, origin: np.ndarray, steps: int) -> np.ndarray:
+    """Positions (n, steps + 1, 2) at the weights' rate, index 0 = origin; via predictor.mnn_rollout."""
+    out = np.empty((len(state), steps + 1, 2))
+    out[:, 0] = origin
+    np.cumsum(mnn_rollout(params, state, steps), axis=1, out=out[:, 1:])
+    out[:, 1:] += origin[:, None, :]
+    return out
+
+
+_NUMBA_KERNEL: Callable | None = None
+
+
+def _numba_kernel() -> Callable:
+    """Compile (once per process; cached on disk) the fused roll-out-to-positions kernel."""
+    global _NUMBA_KERNEL
+    if _NUMBA_KERNEL is None:
+        import numba
+
+        _NUMBA_KERNEL = numba.njit(cache=True, fastmath=False, nogil=True)(_rollout_kernel)
+    return _NUMBA_KERNEL
+
+
+def _rollout_kernel(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, scale, state, origin, out):  # type: ignore[no-untyped-def]
+    """Roll-out of mnn.md's forward pass with outputs fed back, summed into positions.
+
+    Same arithmetic as predictor.mnn_rollout (checked equal in tests/test_online.py) on the
+    documented state row [n_i, v_i, n_h, v_h, n_L, v_L] (normalised units), but one compiled loop:
+    the NumPy version pays ~10 us of call overhead per step, 1 ms for 20 vehicles x 100 steps.
+    out: (n, steps + 1, 2); out[:, 0] = origin.
+    """
+    n = state.shape[0]
+    H = W_i.shape[1]
+    steps = out.shape[1] - 1
+    ni = np.empty(2)
+    vi = np.empty(2)
+    nh = np.empty(H)
+    vh = np.empty(H)
+    nl = np.empty(2)
+    vl = np.empty(2)
+    mh = np.empty(H)
+    for r in range(n):
+        for c in range(2):
+            ni[c] = state[r, c]
+            vi[c] = state[r, 2 + c]
+            nl[c] = state[r, 4 + 2 * H + c]
+            vl[c] = state[r, 6 + 2 * H + c]
+        for j in range(H):
+            nh[j] = state[r, 4 + j]
+            vh[j] = state[r, 4 + H + j]
+        px = origin[r, 0]
+        py = origin[r, 1]
+        out[r, 0, 0] = px
+        out[r, 0, 1] = py
+        for k in range(steps):
+            if k > 0:
+                # One forward step with the last output as input (the parallel model).
+                for c in range(2):
+                    vi[c] = alpha_i[c] * ni[c] + (1.0 - alpha_i[c]) * vi[c]
+                    vl[c] = alpha_L[c] * nl[c] + (1.0 - alpha_L[c]) * vl[c]
+                    ni[c] = nl[c]
+                for j in range(H):
+                    vh[j] = alpha_h[j] * nh[j] + (1.0 - alpha_h[j]) * vh[j]
+                    mh[j] = W_i[0, j] * ni[0] + W_i[1, j] * ni[1] + F_i[0, j] * vi[0] + F_i[1, j] * vi[1]
+                for j in range(H):
+                    nh[j] = a * math.tanh(mh[j] / a)
+                for c in range(2):
+                    acc = beta[c] * vl[c]
+                    for j in range(H):
+                        acc += W_h[j, c] * nh[j] + F_h[j, c] * vh[j]
+                    nl[c] = acc
+            # Element k of the roll-out is the current output n_L: the next difference.
+            px += nl[0] * scale[0]
+            py += nl[1] * scale[1]
+            out[r, k + 1, 0] = px
+            out[r, k + 1, 1] = py
+
+
+def rollout_positions(params: MNNParams, state: MNNState, origin: np.ndarray, steps: int,
+                      backend: str = "numba") -> np.ndarray:
+    """Predicted positions (n, steps + 1, 2) at the weights' rate from `origin` (n, 2); index 0 = origin.
+
+    `state` is not modified (the roll-out works on a copy).
+    """
+    origin = np.ascontiguousarray(origin, dtype=np.float64).reshape(len(state), 2)
+    if backend == "numpy" or len(state) == 0:
+        return _rollout_positions_numpy(params, state, origin, int(steps))
+    if backend != "numba":
+        raise ConfigError(f"config key 'prediction.backend' = {backend!r}: expected one of {BACKENDS}")
+    if state.data.shape[1] != params.state_size:
+        raise PredictorError(f"state has hidden size {state.hidden_size}, network has {params.hidden_size}")
+    out = np.empty((len(state), int(steps) + 1, 2))
+    _numba_kernel()(params.W_i, params.F_i, params.W_h, params.F_h, params.alpha_i, params.alpha_h,
+                    params.alpha_L, params.beta, float(params.a), params.norm_scale,
+                    np.ascontiguousarray(state.data), origin, out)
+    return out
+
+
+# ---- the online predictor ----------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Predictions:
+    """The look-ahead of the current step: one row per tracked rogue vehicle (road order)."""
+
+    time: float  # simulation time of the observation [s]
+    ids: np.ndarray  # (n,) int64 vehicle ids
+    ready: np.ndarray  # (n,) bool: has `history` seconds of observations
+    observed: np.ndarray  # (n, 2) current world positions [m]
+    positions: np.ndarray  # (n, N, 2) predicted world positions at offsets; NaN rows where not ready
+    offsets: np.ndarray  # (N,) seconds ahead of `time` of each predicted point
+
+    def as_dict(self) -> dict:
+        """The `info["predictions"]` form (plain dict of arrays)."""
+        return {"time": self.time, "ids": self.ids, "ready": self.ready, "observed": self.observed,
+                "positions": self.positions, "offsets": self.offsets.copy()}
+
+
+def _rate_plan(weights_dt: float, obs_dt: float) -> tuple[int, int]:
+    """(phases k, sub-steps s): weights k times coarser, or s times finer, than the observations."""
+    ratio = weights_dt / obs_dt
+    k = round(ratio)
+    if k >= 1 and abs(ratio - k) <= _RATE_TOL * max(ratio, 1.0):
+        return k, 1
+    s = round(1.0 / ratio)
+    if s >= 2 and abs(1.0 / ratio - s) <= _RATE_TOL * s:
+        return 1, s
+    raise ConfigError(
+        f"config key 'prediction.weights': the weights' dt {weights_dt:g} s and the observation step "
+        f"{obs_dt:g} s (1 / policy_frequency) are not whole multiples of one another"
+    )
+
+
+def _whole_steps(seconds: float, dt: float, key: str) -> int:
+    n = round(seconds / dt)
+    if n < 1 or abs(n * dt - seconds) > _RATE_TOL * max(seconds, dt):
+        raise ConfigError(f"config key {key!r} = {seconds:g}: not a whole number of {dt:g} s observation steps")
+    return int(n)
+
+
+class OnlinePredictor:
+    """Batched MNN memory states of every tracked rogue vehicle, stepped once per observation."""
+
+    def __init__(self, params: MNNParams, obs_dt: float, *, horizon: float = 5.0, history: float = 3.0,
+                 accuracy: bool = True, backend: str = "numba", settings: Mapping | None = None) -> None:
+        if backend not in BACKENDS:
+            raise ConfigError(f"config key 'prediction.backend' = {backend!r}: expected one of {BACKENDS}")
+        if not (isinstance(obs_dt, (int, float)) and math.isfinite(obs_dt) and obs_dt > 0):
+            raise ConfigError(f"online predictor: observation step {obs_dt!r} s, expected a positive number")
+        self.params = params
+        self.obs_dt = float(obs_dt)
+        self.horizon = float(horizon)
+        self.history = float(history)
+        self.backend = backend
+        self.accuracy_enabled = bool(accuracy)
+        # The settings this object was built from (None when built by hand): the env rebuilds the
+        # predictor when config["prediction"] changes and leaves a hand-made one alone.
+        self.settings = dict(settings) if settings is not None else None
+        self.phases, self.substeps = _rate_plan(params.dt, self.obs_dt)
+        self.n_out = _whole_steps(self.horizon, self.obs_dt, "prediction.horizon")
+        self.n_history = _whole_steps(self.history, self.obs_dt, "prediction.history")
+        if self.n_history < self.phases:
+            raise ConfigError(f"config key 'prediction.history' = {self.history:g}: shorter than one step "
+                              f"of the weights ({params.dt:g} s)")
+        self.offsets = np.arange(1, self.n_out + 1) * self.obs_dt
+        self.offsets.setflags(write=False)
+        k, s = self.phases, self.substeps
+        if k > 1:
+            # Roll-out at the weights' rate, interpolated onto the observation grid.
+            self._roll_steps = -(-self.n_out // k)
+            j = np.arange(1, self.n_out + 1)
+            self._lo = j // k
+            self._hi = np.minimum(self._lo + 1, self._roll_steps)
+            self._frac = ((j % k) / k)[None, :, None]
+        else:
+            self._roll_steps = self.n_out * s
+        self.horizons_s = tuple(h for h in HORIZONS_S if h <= self.horizon + 1e-9) or (self.horizon,)
+        self._h_steps = np.array([_whole_steps(h, self.obs_dt, "prediction.horizon") for h in self.horizons_s])
+        self._ring = int(self._h_steps.max()) + 1  # pending predictions live this many observations
+        self._allocate(0)
+        self.reset()
+
+    # ---- construction ------------------------------------------------------------------------
+
+    @classmethod
+    def from_settings(cls, settings: Mapping, obs_dt: float) -> "OnlinePredictor":
+        """Build from complete settings (see prediction_settings); loads the weights."""
+        params = load_prediction_weights(settings["weights"])
+        return cls(params, obs_dt, horizon=settings["horizon"], history=settings["history"],
+                   accuracy=settings["accuracy"], backend=settings["backend"], settings=settings)
+
+    def _allocate(self, capacity: int) -> None:
+        """Per-slot arrays for `capacity` vehicles (grown by doubling, keeping existing rows)."""
+        old = getattr(self, "_capacity", 0)
+        D, k, R, J = self.params.state_size, self.phases, self._ring, len(self.horizons_s)
+        hist = k + 1  # positions p(i - k) .. p(i)
+
+        def grow(name: str, shape: tuple, fill: float | int, dtype: Any) -> None:
+            arr = np.full((capacity, *shape), fill, dtype=dtype)
+            if old:
+                arr[:old] = getattr(self, name)
+            setattr(self, name, arr)
+
+        grow("_state", (k, D), 0.0, np.float64)
+        grow("_pos_hist", (hist, 2), 0.0, np.float64)
+        grow("_age", (), 0, np.int64)
+        grow("_slot_id", (), -1, np.int64)
+        grow("_issued", (R,), -1, np.int64)
+        grow("_pend_mnn", (R, J, 2), 0.0, np.float64)
+        grow("_pend_cv", (R, J, 2), 0.0, np.float64)
+        self._free = sorted(set(getattr(self, "_free", [])) | set(range(old, capacity)))
+        self._capacity = capacity
+
+    def reset(self, env: Any = None) -> None:
+        """Forget every vehicle and the running accuracy; with `env`, observe its first positions."""
+        self._slot_id[:] = -1
+        self._issued[:] = -1
+        self._state[:] = 0.0
+        self._age[:] = 0
+        self._free = list(range(self._capacity))
+        self._slots: dict[int, int] = {}
+        self._step = -1
+        J = len(self.horizons_s)
+        self._sse_mnn = np.zeros(J)
+        self._sse_cv = np.zeros(J)
+        self._count = np.zeros(J, dtype=np.int64)
+        empty = np.zeros(0, dtype=np.int64)
+        self.current = Predictions(0.0, empty, np.zeros(0, bool), np.zeros((0, 2)),
+                                   np.zeros((0, self.n_out, 2)), self.offsets)
+        if env is not None:
+            self.update(env)
+
+    # ---- stepping --------------------------------------------------------------------------------
+
+    def update(self, env: Any) -> Predictions:
+        """Observe the rogue vehicles of `env` (wrapped or not) and refresh their look-ahead."""
+        base = env.unwrapped
+        rogues = [v for v in base.road.vehicles if getattr(v, "is_rogue", False)]
+        ids = np.fromiter((v.vehicle_id for v in rogues), dtype=np.int64, count=len(rogues))
+        pos = np.array([v.position for v in rogues], dtype=np.float64).reshape(len(rogues), 2)
+        return self.observe(ids, pos, float(base.time))
+
+    def observe(self, ids: np.ndarray, positions: np.ndarray, time: float) -> Predictions:
+        """One observation of the tracked vehicles: ids (n,), world positions (n, 2) at `time`."""
+        ids = np.asarray(ids, dtype=np.int64).reshape(-1)
+        positions = np.asarray(positions, dtype=np.float64).reshape(len(ids), 2)
+        if len(np.unique(ids)) != len(ids):
+            raise ConfigError(f"online predictor: duplicate vehicle ids in one observation {ids.tolist()}")
+        self._step += 1
+        rows = self._assign_slots(ids)
+        age = self._age[rows]  # observations already seen of each vehicle (0: first sight)
+        k, hist = self.phases, self.phases + 1
+        self._pos_hist[rows, age % hist] = positions
+        self._feed(rows, age, positions)
+        ready = age >= self.n_history
+        out = np.full((len(ids), self.n_out, 2), np.nan)
+        if ready.any():
+            r_rows = rows[ready]
+            phase = age[ready] % k
+            state = MNNState(self._state[r_rows, phase])
+            grid = rollout_positions(self.params, state, positions[ready], self._roll_steps, self.backend)
+            out[ready] = self._to_observation_grid(grid)
+        if self.accuracy_enabled:
+            self._score(rows, positions)
+            if ready.any():
+                self._issue(rows[ready], age[ready], positions[ready], out[ready])
+        self._age[rows] = age + 1
+        self.current = Predictions(float(time), ids, ready, positions, out, self.offsets)
+        return self.current
+
+    def _assign_slots(self, ids: np.ndarray) -> np.ndarray:
+        """Slot of each id; ids gone from the road free theirs, new ids take a fresh one."""
+        present = set(ids.tolist())
+        for vid in [v for v in self._slots if v not in present]:
+            self._release(self._slots.pop(vid))
+        rows = np.empty(len(ids), dtype=np.int64)
+        for i, vid in enumerate(ids.tolist()):
+            slot = self._slots.get(vid)
+            if slot is None:
+                if not self._free:
+                    self._allocate(max(8, 2 * self._capacity))
+                slot = self._free.pop(0)
+                self._slots[vid] = slot
+                self._slot_id[slot] = vid
+            rows[i] = slot
+        return rows
+
+    def _release(self, slot: int) -> None:
+        self._slot_id[slot] = -1
+        self._state[slot] = 0.0  # params.new_state: the settled all-zero memory state
+        self._age[slot] = 0
+        self._issued[slot] = -1
+        self._free.append(slot)
+        self._free.sort()
+
+    def _feed(self, rows: np.ndarray, age: np.ndarray, positions: np.ndarray) -> None:
+        """Feed each vehicle's newest difference into its running state (one mnn_step per sub-step)."""
+        k, s, hist = self.phases, self.substeps, self.phases + 1
+        fed = age >= k
+        if not fed.any():
+            return
+        f_rows, f_age = rows[fed], age[fed]
+        phase = f_age % k
+        u = positions[fed] - self._pos_hist[f_rows, (f_age - k) % hist]
+        if s > 1:
+            u = u / s
+        state = MNNState(self._state[f_rows, phase])
+        first = f_age < 2 * k  # this phase's first difference: warm up as in training
+        if first.any() and self.params.warmup > 0:
+            idx = np.flatnonzero(first)
+            sub = state.take(idx)
+            mnn_prime(self.params, sub, u[idx])
+            state.data[idx] = sub.data
+        for _ in range(s):
+            mnn_step(self.params, state, u)
+        self._state[f_rows, phase] = state.data
+
+    def _to_observation_grid(self, grid: np.ndarray) -> np.ndarray:
+        """Roll-out positions at the weights' rate (index 0 = now) -> the N observation-grid points."""
+        k, s = self.phases, self.substeps
+        if k > 1:
+            return grid[:, self._lo] * (1.0 - self._frac) + grid[:, self._hi] * self._frac
+        return grid[:, s::s]
+
+    # ---- live accuracy ---------------------------------------------------------------------------
+
+    def _issue(self, rows: np.ndarray, age: np.ndarray, positions: np.ndarray, pred: np.ndarray) -> None:
+        """Park the MNN and constant-velocity predictions at each horizon until they mature."""
+        slot = self._step % self._ring
+        hist = self.phases + 1
+        velocity = positions - self._pos_hist[rows, (age - 1) % hist]  # last difference, per step
+        h = self._h_steps
+        self._pend_mnn[rows, slot] = pred[:, h - 1]
+        self._pend_cv[rows, slot] = positions[:, None, :] + h[None, :, None] * velocity[:, None, :]
+        self._issued[rows, slot] = self._step
+
+    def _score(self, rows: np.ndarray, positions: np.ndarray) -> None:
+        """Compare every prediction whose horizon ends now with where its vehicle is."""
+        issued_at = self._step - self._h_steps  # (J,)
+        ring = issued_at % self._ring
+        valid = (self._issued[rows][:, ring] == issued_at[None, :]) & (issued_at >= 0)[None, :]  # (n, J)
+        if not valid.any():
+            return
+        r, j = np.nonzero(valid)
+        truth = positions[r]
+        e_mnn = self._pend_mnn[rows[r], ring[j], j] - truth
+        e_cv = self._pend_cv[rows[r], ring[j], j] - truth
+        J = len(self.horizons_s)
+        self._sse_mnn += np.bincount(j, weights=np.einsum("ij,ij->i", e_mnn, e_mnn), minlength=J)
+        self._sse_cv += np.bincount(j, weights=np.einsum("ij,ij->i", e_cv, e_cv), minlength=J)
+        self._count += np.bincount(j, minlength=J)
+
+    def accuracy(self) -> dict:
+        """Running RMSE [m] per horizon since reset: MNN and constant velocity on the same predictions."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mnn = np.sqrt(self._sse_mnn / self._count)
+            cv = np.sqrt(self._sse_cv / self._count)
+        return {"horizons": list(self.horizons_s), "mnn": mnn.tolist(), "cv": cv.tolist(),
+                "count": self._count.tolist()}
+
+    def rmse(self) -> dict[float, float]:
+        """Running MNN RMSE by horizon in seconds (NaN before any prediction matured)."""
+        acc = self.accuracy()
+        return dict(zip(acc["horizons"], acc["mnn"]))
+
+    def accuracy_table(self) -> str:
+        """The running accuracy as a printable table."""
+        acc = self.accuracy()
+        heads = [f"{h:g} s" for h in acc["horizons"]]
+        width = max(8, *(len(h) + 2 for h in heads))
+
+        def row(label: str, values: list, fmt: Callable[[Any], str]) -> str:
+            return f"{label:<22}" + "".join(f"{fmt(v):>{width}}" for v in values)
+
+        def metres(v: float) -> str:
+            return "--" if not math.isfinite(v) else f"{v:.3f}"
+
+        lines = [
+            row("live RMSE [m]", heads, str),
+            row("MNN", acc["mnn"], metres),
+            row("constant velocity", acc["cv"], metres),
+            row("predictions scored", acc["count"], str),
+        ]
+        return "\n".join(lines)
+
+    def info(self) -> dict:
+        """What the env merges into each step's info: this step's predictions and the running accuracy."""
+        out = {"predictions": self.current.as_dict()}
+        if self.accuracy_enabled:
+            out["prediction_accuracy"] = self.accuracy()
+        return out
+
+    # ---- introspection ---------------------------------------------------------------------------
+
+    @property
+    def tracked(self) -> int:
+        """Number of vehicles tracked now."""
+        return len(self._slots)
+
+    @property
+    def capacity(self) -> int:
+        """Number of vehicle slots allocated (the most rogue vehicles seen at once, rounded up)."""
+        return self._capacity
+
+    def nbytes(self) -> int:
+        """Bytes held by the per-vehicle arrays (bounded: independent of how long the run is)."""
+        names = ("_state", "_pos_hist", "_age", "_slot_id", "_issued", "_pend_mnn", "_pend_cv")
+        return int(sum(getattr(self, n).nbytes for n in names))
+
+    def running_state(self, vehicle_id: int) -> np.ndarray:
+        """A copy of one vehicle's running memory state rows (phases, state_size)."""
+        slot = self._slots.get(int(vehicle_id))
+        if slot is None:
+            raise ConfigError(f"online predictor: vehicle_id {vehicle_id} is not tracked")
+        return self._state[slot].copy()
+
+
+def configured_predictor(env: Any) -> OnlinePredictor | None:
+    """The predictor `env` should run after a reset: a hand-set one is kept; otherwise built from
+    config["prediction"] (reused while those settings and the observation step are unchanged)."""
+    current = getattr(env, "online_predictor", None)
+    if current is not None and getattr(current, "settings", None) is None:
+        return current
+    settings = prediction_settings(env.config.get("prediction"))
+    if settings is None:
+        return None
+    obs_dt = 1.0 / env.config["policy_frequency"]
+    if current is not None and current.settings == settings and current.obs_dt == obs_dt:
+        return current
+    return OnlinePredictor.from_settings(settings, obs_dt)
