@@ -2,6 +2,7 @@
 throughput (rows/s, episodes/s) with 1 and 2 worker processes, measured side by side in one run.
 
     python benchmarks/generate_bench.py formats      # synthetic paper-sized episodes, no simulator
+    python benchmarks/generate_bench.py formats --from /work/data/paper   # a generated episode
     python benchmarks/generate_bench.py generate     # the real scenario, 1 vs 2 workers
     python benchmarks/generate_bench.py              # both
 """
@@ -34,15 +35,20 @@ def _best(fn: Callable[[], object], repeat: int) -> float:
     return min(times)
 
 
-def bench_formats(vehicles: int, frames: int, repeat: int) -> None:
-    """Write/size/read figures for Parquet (several codecs) and CSV on one synthetic episode."""
+def bench_formats(vehicles: int, frames: int, repeat: int, source: str | None) -> None:
+    """Write/size/read figures for Parquet (several codecs) and CSV on one episode (synthetic, or
+    episode 0 of the dataset in `source`)."""
     import pandas as pd
 
-    table = dataset.synthetic_table(n_vehicles=vehicles, frames=frames, n_rogues=min(20, vehicles))
+    if source:
+        table = dataset.read_episode(dataset.list_episodes(source)[0])
+        what = f"episode 0 of {source}"
+    else:
+        table = dataset.synthetic_table(n_vehicles=vehicles, frames=frames, n_rogues=min(20, vehicles))
+        what = f"a synthetic episode of {vehicles} vehicles x {frames} frames"
     rows = table.num_rows
     tmp = Path(tempfile.mkdtemp(prefix="roguesim-fmt-"))
-    print(f"format benchmark: one episode of {vehicles} vehicles x {frames} frames = {rows} rows, "
-          f"best of {repeat}")
+    print(f"format benchmark: {what} = {rows} rows, best of {repeat}")
     print(f"{'format':<22} {'MB':>7} {'B/row':>6} {'write s':>8} {'Mrows/s':>8} "
           f"{'read->pandas s':>15} {'Mrows/s':>8}")
     variants: list[tuple[str, Callable[[], bytes], Callable[[Path], object]]] = []
@@ -116,6 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--vehicles", type=int, default=101, help="formats: vehicles per frame")
     parser.add_argument("--frames", type=int, default=1201, help="formats: frames per episode")
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--from", dest="source", metavar="DIR",
+                        help="formats: measure on episode 0 of this dataset instead of a synthetic one")
     parser.add_argument("--episodes", type=int, default=4, help="generate: episodes per run")
     parser.add_argument("--duration", type=float, default=10.0, help="generate: seconds per episode")
     parser.add_argument("--rogues", type=int, default=20)
@@ -124,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     print(f"python {sys.version.split()[0]}, pyarrow {pa.__version__}")
     if args.which in ("formats", "all"):
-        bench_formats(args.vehicles, args.frames, args.repeat)
+        bench_formats(args.vehicles, args.frames, args.repeat, args.source)
     if args.which in ("generate", "all"):
         bench_generate(args.episodes, args.duration, args.rogues, args.normals, args.fmt)
     return 0

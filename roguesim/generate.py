@@ -10,6 +10,7 @@ number of interruptions. Workers only compute: the parent process writes every f
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import json
@@ -107,6 +108,8 @@ class GenerateSettings:
             # A pure traffic simulator: the ego drives like the others and a crash ends nothing.
             "ego_autopilot": True,
             "terminate_on_ego_crash": False,
+            # The data is the traffic itself; live MNN look-aheads would only cost time.
+            "prediction": False,
         }
 
     def env_overrides(self) -> dict[str, Any]:
@@ -395,10 +398,16 @@ def generate_dataset(out: str | os.PathLike[str], settings: GenerateSettings, wo
     if backend not in BACKENDS:
         raise RoguesimError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
     out = Path(out)
-    if backend == "ray":
-        ray = _import_ray()
     # Build one env in this process first: a bad config fails here, with one line, before any file.
     make_env(settings).close()
+    if backend == "ray":
+        with _ray_session(workers) as ray:
+            return _generate(out, settings, workers, ray, resume, progress, start)
+    return _generate(out, settings, workers, None, resume, progress, start)
+
+
+def _generate(out: Path, settings: GenerateSettings, workers: int, ray: Any, resume: bool, progress: bool,
+              start: float) -> GenerateSummary:
     prepare_directory(out, settings, resume)
     todo = [i for i in range(settings.episodes) if not (resume and _verified_complete(out, i, settings.fmt))]
     skipped = settings.episodes - len(todo)
@@ -414,11 +423,9 @@ def generate_dataset(out: str | os.PathLike[str], settings: GenerateSettings, wo
         totals["bytes"] += len(episode.data)
 
     with _Progress(settings, len(todo), skipped, progress) as bar:
-        if not todo:
-            pass
-        elif backend == "ray":
+        if ray is not None and todo:
             _run_ray(ray, settings, todo, workers, write, bar)
-        elif workers == 1 or len(todo) == 1:
+        elif workers == 1 or len(todo) <= 1:
             for index in todo:
                 write(produce_episode(settings, index, bar.frames))
                 bar.episode_done()
@@ -545,17 +552,32 @@ def _import_ray() -> Any:
     return ray
 
 
+@contextlib.contextmanager
+def _ray_session(workers: int) -> Iterator[Any]:
+    """Ray, connected: an existing ray.init() is used as it is; otherwise join the cluster named
+    by RAY_ADDRESS, or start a local one with `workers` CPUs, and shut it down afterwards."""
+    ray = _import_ray()
+    if ray.is_initialized():
+        yield ray
+        return
+    address = os.environ.get("RAY_ADDRESS")
+    try:
+        if address:
+            ray.init(address=address, log_to_driver=False)
+        else:
+            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        where = f"the cluster at RAY_ADDRESS={address!r}" if address else "a local Ray cluster"
+        raise RoguesimError(f"cannot start or join {where}: {' '.join(str(exc).split())[:200]}") from None
+    try:
+        yield ray
+    finally:
+        ray.shutdown()
+
+
 def _run_ray(ray: Any, settings: GenerateSettings, todo: Sequence[int], workers: int,
              write: Callable[[dataset.EncodedEpisode], None], bar: _Progress) -> None:
     """Episodes as Ray tasks; results come back to this process, which writes them (no shared disk)."""
-    started = False
-    if not ray.is_initialized():
-        # ray.init() joins the cluster named by RAY_ADDRESS, or starts a local one.
-        if os.environ.get("RAY_ADDRESS"):
-            ray.init()
-        else:
-            ray.init(num_cpus=workers, include_dashboard=False)
-        started = True
     task = ray.remote(num_cpus=1, max_retries=2)(produce_episode)
     # Keep a bounded number of episodes in flight so finished ones do not pile up in the object store.
     in_flight = max(workers, int(ray.cluster_resources().get("CPU", workers))) * 2
@@ -573,6 +595,3 @@ def _run_ray(ray: Any, settings: GenerateSettings, todo: Sequence[int], workers:
         for ref in pending:
             ray.cancel(ref, force=True)
         raise
-    finally:
-        if started:
-            ray.shutdown()
