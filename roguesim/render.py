@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Iterable, Sequence
 
 import numpy as np
 
@@ -186,18 +187,47 @@ def dashed_pixels(
     return pts.reshape(-1, 2).astype(np.int64), np.repeat(col, m, axis=0)
 
 
-class _DrawnVehicle:
-    """The few attributes highway-env's `VehicleGraphics.display` reads, from recorded arrays."""
+class _VehicleSprites:
+    """highway-env's vehicle picture (body, headlights, outline), built once per size and colour.
 
-    __slots__ = ("position", "heading", "LENGTH", "WIDTH", "color", "crashed")
+    `VehicleGraphics.display` rebuilds the same small surface for every vehicle in every frame;
+    the drawing here is the same (its own `blit_rotate`, same sizes) from a cache.
+    """
 
-    def __init__(self, position, heading, length, width, color, crashed) -> None:  # type: ignore[no-untyped-def]
-        self.position = position
-        self.heading = heading
-        self.LENGTH = length
-        self.WIDTH = width
-        self.color = color
-        self.crashed = crashed
+    TIRE = 1.0  # as in VehicleGraphics.display: the picture is LENGTH + 2 m square
+    HEADLIGHT = (0.72, 0.6)
+
+    def __init__(self, surface: WorldSurface) -> None:
+        self.surface = surface
+        self._cache: dict[tuple[float, float, tuple[int, ...]], pygame.Surface] = {}
+
+    def sprite(self, length: float, width: float, color: tuple[int, ...]) -> pygame.Surface:
+        """The unrotated picture of one vehicle."""
+        key = (length, width, color)
+        img = self._cache.get(key)
+        if img is None:
+            pix, t = self.surface.pix, self.TIRE
+            hl, hw = self.HEADLIGHT
+            full = length + 2 * t
+            img = pygame.Surface((pix(full), pix(full)), flags=pygame.SRCALPHA)
+            rect = (pix(t), pix(full / 2 - width / 2), pix(length), pix(width))
+            light = VehicleGraphics.lighten(color)
+            pygame.draw.rect(img, color, rect, 0)
+            pygame.draw.rect(img, light, (pix(t + length - hl), pix(full / 2 - (1.4 * width) / 3), pix(hl), pix(hw)), 0)
+            pygame.draw.rect(img, light, (pix(t + length - hl), pix(full / 2 + (0.6 * width) / 5), pix(hl), pix(hw)), 0)
+            pygame.draw.rect(img, VehicleGraphics.BLACK, rect, 1)
+            img = self._cache[key] = img
+        return img
+
+    def draw(self, pix: tuple[int, int], heading: float, length: float, width: float, color: tuple[int, ...]) -> None:
+        """Draw one vehicle centred on pixel `pix`, as `VehicleGraphics.display` places it."""
+        img = self.sprite(length, width, color)
+        if abs(heading) > 2 * np.pi / 180:
+            VehicleGraphics.blit_rotate(self.surface, img, pix, np.rad2deg(-heading))
+        else:
+            # blit_rotate at angle 0 reduces to this (highway-env ignores headings under 2 degrees).
+            w, h = img.get_size()
+            self.surface.blit(img, (pix[0] - w / 2, pix[1] - h / 2))
 
 
 class _RoadBackground:
@@ -224,8 +254,11 @@ class _RoadBackground:
         self.view_w = w / self.scaling
         # Lines sit at lane centre +- width/2; the tile spans them plus a margin for stripe width.
         ys = [l.start[1] + s * l.width / 2 for l in lanes for s in (-1, 1)]
-        pad = 2.0
+        # The tile reaches a frame height beyond the outer lines on both sides, so that one blit
+        # covers the whole frame whenever the road is in view (no fill needed).
+        pad = 2.0 + h / self.scaling
         self.y_top = min(ys) - pad
+        self.frame_h = h
         tile_w = w + int(np.ceil(self.period * self.scaling)) + 2
         tile_h = int(np.ceil((max(ys) - min(ys) + 2 * pad) * self.scaling)) + 2
         # The tile is drawn by highway-env's own lane drawing, far enough from the road's start
@@ -247,8 +280,10 @@ class _RoadBackground:
             RoadGraphics.display(self.road, surface)  # near a road end: stripes are clipped there
             return
         frac = (ox - self.x0) % self.period
-        surface.fill(ROAD_GREY)
-        surface.blit(self.tile, (-round(frac * self.scaling), round((self.y_top - oy) * self.scaling)))
+        dy = round((self.y_top - oy) * self.scaling)
+        if dy > 0 or dy + self.tile.get_height() < self.frame_h:
+            surface.fill(ROAD_GREY)  # looking far off the road: the tile covers part of the frame
+        surface.blit(self.tile, (-round(frac * self.scaling), dy))
 
 
 def road_lateral_extent(road: Road) -> tuple[float, float] | None:
@@ -263,8 +298,11 @@ def road_lateral_extent(road: Road) -> tuple[float, float] | None:
 class FrameRenderer:
     """Draws `FrameState`s: road, vehicles, look-ahead and actual-track overlays, heads-up text."""
 
-    def __init__(self, road: Road, settings: RenderSettings | None = None) -> None:
+    def __init__(
+        self, road: Road, settings: RenderSettings | None = None, rogue_color: tuple[int, int, int] = ROGUE_COLOR
+    ) -> None:
         self.settings = settings or RenderSettings()
+        self.colors = {**_KIND_COLORS, KIND_ROGUE: tuple(rogue_color)}
         s = self.settings
         pygame.font.init()  # fonts need no display
         size = (s.width, s.height)
@@ -273,6 +311,8 @@ class FrameRenderer:
         self.surface.centering_position = list(s.centering)
         self.road = road
         self.background = _RoadBackground(road, self.surface)
+        self.sprites = _VehicleSprites(self.surface)
+        self.pixel_format = _pixel_format(self.surface)
         extent = road_lateral_extent(road)
         # A road that fits in the frame is held still vertically, so a zig-zagging followed car
         # does not shake the picture.
@@ -313,7 +353,23 @@ class FrameRenderer:
             self._draw_labels(frame, origin, in_view)
         if s.hud:
             self._draw_hud(frame, int(np.count_nonzero(in_view & (frame.kinds == KIND_ROGUE))), actual_label)
-        return pygame.image.tobytes(surf, "RGB")
+        return self.capture()
+
+    def capture(self) -> bytes:
+        """The surface's pixels as bytes in `self.pixel_format` (an ffmpeg pixel format name)."""
+        if self.pixel_format == "rgb24":
+            return pygame.image.tobytes(self.surface, "RGB")
+        # The 32-bit surface's own memory, copied once: 0.1 ms against 1 ms for an RGB repack;
+        # ffmpeg converts in its own process.
+        return self.surface.get_buffer().raw
+
+    def to_rgb(self, data: bytes) -> np.ndarray:
+        """Bytes from `draw` as an (H, W, 3) uint8 RGB array."""
+        return to_rgb(data, self.pixel_format, self.settings.width, self.settings.height)
+
+    def draw_rgb(self, *args, **kwargs) -> np.ndarray:  # type: ignore[no-untyped-def]
+        """`draw`, returning an (H, W, 3) uint8 RGB array."""
+        return self.to_rgb(self.draw(*args, **kwargs))
 
     def _in_view(self, pix: np.ndarray, margin: int = 50) -> np.ndarray:
         s = self.settings
@@ -325,16 +381,16 @@ class FrameRenderer:
         )
 
     def _draw_vehicles(self, frame: FrameState, origin: np.ndarray) -> np.ndarray:
-        """Vehicles in view with highway-env's own vehicle drawing; returns the in-view mask."""
+        """Vehicles in view, drawn as highway-env draws them; returns the in-view mask."""
         pix = world_to_pixels(frame.positions, origin, self.surface.scaling)
         in_view = self._in_view(pix)
-        for i in np.flatnonzero(in_view):
-            color = CRASHED_COLOR if frame.crashed[i] else _KIND_COLORS[int(frame.kinds[i])]
-            v = _DrawnVehicle(
-                frame.positions[i], float(frame.headings[i]), float(frame.lengths[i]),
-                float(frame.widths[i]), color, bool(frame.crashed[i]),
-            )
-            VehicleGraphics.display(v, self.surface, offscreen=True)
+        idx = np.flatnonzero(in_view)
+        colors = [CRASHED_COLOR if c else self.colors[k] for k, c in zip(frame.kinds[idx].tolist(), frame.crashed[idx].tolist())]
+        for p, h, ln, wd, col in zip(
+            pix[idx].tolist(), frame.headings[idx].tolist(), frame.lengths[idx].tolist(),
+            frame.widths[idx].tolist(), colors,
+        ):
+            self.sprites.draw(p, h, ln, wd, col)
         return in_view
 
     def _colors(self, cache: dict[int, np.ndarray], base: tuple[int, int, int], n: int, fade: float) -> np.ndarray:
@@ -406,25 +462,45 @@ class FrameRenderer:
         y = 4
         for text, x in ((left, 6), (right, None)):
             img = self.font.render(text, True, HUD_TEXT)
-            box = pygame.Surface((img.get_width() + 8, img.get_height() + 4), pygame.SRCALPHA)
-            box.fill((0, 0, 0, 150))
-            xx = x if x is not None else self.settings.width - box.get_width() - 4
+            bw, bh = img.get_width() + 8, img.get_height() + 4
+            xx = x if x is not None else self.settings.width - bw - 4
             if x is None and xx < 6 + 8 + self.font.size(left)[0]:
-                y += box.get_height() + 2  # narrow frame: legend on its own line
+                y += bh + 2  # narrow frame: legend on its own line
                 xx = 4
-            box.blit(img, (4, 2))
-            self.surface.blit(box, (xx - 2, y - 2))
+            # A see-through dark box: multiplying darkens what is under it, in one fill.
+            self.surface.fill((90, 90, 90), (xx - 2, y - 2, bw, bh), special_flags=pygame.BLEND_RGB_MULT)
+            self.surface.blit(img, (xx + 2, y))
 
 
-def frame_is_blank(rgb: bytes | np.ndarray) -> bool:
-    """True when a frame is a single colour (e.g. the all-black frames of a disabled viewer)."""
-    a = np.frombuffer(rgb, np.uint8) if isinstance(rgb, (bytes, bytearray)) else np.asarray(rgb)
-    return bool(a.size == 0 or a.min() == a.max())
+def frame_is_blank(rgb: np.ndarray) -> bool:
+    """True when an (H, W, 3) frame is a single colour (e.g. the black frames of a disabled viewer)."""
+    a = np.asarray(rgb).reshape(-1, 3)
+    return bool(a.size == 0 or (a == a[0]).all())
 
 
-def as_image(rgb: bytes, settings: RenderSettings) -> np.ndarray:
-    """RGB bytes from `FrameRenderer.draw` as an (H, W, 3) uint8 array (no copy)."""
-    return np.frombuffer(rgb, np.uint8).reshape(settings.height, settings.width, 3)
+def _pixel_format(surface: pygame.Surface) -> str:
+    """ffmpeg's name for the memory layout of a 32-bit surface (e.g. 'bgr0'), or 'rgb24' to repack."""
+    import sys
+
+    if surface.get_bitsize() != 32 or surface.get_pitch() != surface.get_width() * 4:
+        return "rgb24"
+    layout = ["0"] * 4
+    for name, mask in zip("rgba", surface.get_masks()):
+        if mask:
+            shift = int(mask).bit_length() - 8
+            byte = shift // 8 if sys.byteorder == "little" else 3 - shift // 8
+            layout[byte] = name
+    fmt = "".join(layout)
+    return fmt if fmt in ("bgr0", "rgb0", "0rgb", "0bgr", "bgra", "rgba", "argb", "abgr") else "rgb24"
+
+
+def to_rgb(data: bytes, pixel_format: str, width: int, height: int) -> np.ndarray:
+    """Frame bytes in `pixel_format` ('rgb24' or a 4-byte packed layout like 'bgr0') as (H, W, 3) RGB."""
+    a = np.frombuffer(data, np.uint8)
+    if pixel_format == "rgb24":
+        return a.reshape(height, width, 3)
+    a = a.reshape(height, width, 4)
+    return a[..., [pixel_format.index(c) for c in "rgb"]]
 
 
 def actual_tracks(
@@ -437,3 +513,299 @@ def actual_tracks(
         if len(pts) > 1:
             out[vid] = pts
     return out
+
+
+# ----- episodes: simulate, record, draw, encode ------------------------------------------------------
+
+HORIZONS = (1.0, 2.0, 3.0, 4.0, 5.0)  # seconds at which the live RMSE is reported
+LOOKAHEAD_SECONDS = 5.0
+
+
+def parse_follow(text: str | int) -> int:
+    """Vehicle id the camera follows: 'ego' -> 0, 'rogue:ID' -> ID."""
+    if isinstance(text, int) and not isinstance(text, bool):
+        return text
+    value = str(text).strip()
+    if value == "ego":
+        return 0
+    if value.startswith("rogue:") and value[6:].isdigit() and int(value[6:]) > 0:
+        return int(value[6:])
+    raise RoguesimError(f"--follow {value!r}: expected 'ego' or 'rogue:ID' with a positive vehicle id")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """'WxH' -> (W, H)."""
+    w, sep, h = str(text).lower().partition("x")
+    if not (sep and w.isdigit() and h.isdigit()):
+        raise RoguesimError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 1280x320")
+    return int(w), int(h)
+
+
+@dataclass
+class Recording:
+    """A simulated episode as frames, with every rogue vehicle's track, ready to draw in any order."""
+
+    frames: list[FrameState]
+    road: Road
+    fps: float  # frames per second of simulated time (one frame per env step)
+    tracks: TrackStore
+    rogue_color: tuple[int, int, int] = ROGUE_COLOR
+
+    @property
+    def lookahead_steps(self) -> int:
+        """Frames in the 5 s look-ahead horizon."""
+        return int(round(LOOKAHEAD_SECONDS * self.fps))
+
+
+@dataclass
+class RenderResult:
+    """What `render_video` wrote and measured."""
+
+    path: Path
+    frames: int
+    fps: float
+    width: int
+    height: int
+    mode: str  # "future" (actual future known) or "live" (actual past)
+    simulate_seconds: float
+    draw_seconds: float  # drawing and encoding, after the simulation (future mode) or interleaved
+    simulated_seconds: float  # the clip plus, in future mode, the 5 s after it
+    accuracy: dict  # envs.online accuracy at the end of the simulation: horizons, mnn, cv, count
+    accuracy_table: str  # the same, as the online predictor prints it
+
+
+def frame_from_env(env: object, info: dict | None = None) -> FrameState:
+    """The current state of `env` (wrapped or not) as a FrameState, with its online predictions."""
+    import envs
+
+    base = env.unwrapped  # type: ignore[attr-defined]
+    snap = envs.traffic_snapshot(base)
+    kinds = np.where(snap.is_rogue, KIND_ROGUE, KIND_NORMAL).astype(np.int8)
+    kinds[snap.vehicle_id == 0] = KIND_EGO
+    pred_ids, pred_pos, rmse = _online_predictions(base, info or {})
+    return FrameState(
+        time=snap.time,
+        ids=snap.vehicle_id,
+        positions=snap.positions,
+        headings=snap.heading,
+        lengths=snap.length,
+        widths=snap.width,
+        kinds=kinds,
+        crashed=snap.crashed,
+        pred_ids=pred_ids,
+        pred_positions=pred_pos,
+        rmse=rmse,
+    )
+
+
+def render_env_config(seconds: float, weights: str | os.PathLike[str] | None) -> dict:
+    """rogue-highway-v0 config for a clip: ego on autopilot, runs through crashes, predictions on.
+
+    `weights` None means the packaged default MNN weights (envs.online's default).
+    """
+    prediction: dict = {"enabled": True, "horizon": LOOKAHEAD_SECONDS, "accuracy": True}
+    if weights is not None:
+        prediction["weights"] = os.fspath(weights)
+    return {
+        "ego_autopilot": True,
+        "terminate_on_ego_crash": False,
+        "duration": float(seconds) + LOOKAHEAD_SECONDS + 1.0,
+        "prediction": prediction,
+    }
+
+
+def _online_predictions(base: object, info: dict) -> tuple[np.ndarray, np.ndarray, dict[float, float]]:
+    """(ids, world positions (n, K, 2)) of the rogue vehicles with a look-ahead, and the live RMSE.
+
+    Read from the env's online predictor (envs.online), which owns the MNN states; nothing here
+    predicts.
+    """
+    op = getattr(base, "online_predictor", None)
+    if op is None:
+        return np.zeros(0, np.int64), np.zeros((0, 0, 2)), {}
+    current = op.current
+    ready = np.asarray(current.ready, bool)
+    acc = info.get("prediction_accuracy")
+    rmse = dict(zip(acc["horizons"], acc["mnn"])) if acc else op.rmse()
+    # A horizon with no matured prediction yet is None (or NaN): shown as "--".
+    clean = {float(h): float("nan") if v is None else float(v) for h, v in rmse.items()}
+    return current.ids[ready], current.positions[ready], clean
+
+
+def make_env(seed: int, seconds: float, weights: str | os.PathLike[str] | None = None, config: dict | None = None):  # type: ignore[no-untyped-def]
+    """A reset rogue-highway-v0 env for a clip of `seconds`, with the online predictor enabled."""
+    import envs
+
+    cfg = render_env_config(seconds, weights)
+    cfg.update(config or {})
+    env = envs.RogueHighwayEnv(config=cfg)
+    env.reset(seed=seed)
+    return env
+
+
+def _idle_action(env: object) -> object:
+    """An action that leaves the ego alone (ignored anyway with the ego on autopilot)."""
+    base = env.unwrapped  # type: ignore[attr-defined]
+    indexes = getattr(base.action_type, "actions_indexes", None)
+    return indexes["IDLE"] if indexes and "IDLE" in indexes else base.action_space.sample()
+
+
+def record_episode(env: object, steps: int, progress: bool = False) -> Recording:
+    """Step a reset env `steps` times, recording one FrameState per step (stops early at episode end)."""
+    base = env.unwrapped  # type: ignore[attr-defined]
+    tracks = TrackStore(steps)
+    frames: list[FrameState] = []
+    action = _idle_action(base)
+    for k in _progress(range(steps), progress, "simulating"):
+        _, _, terminated, truncated, info = base.step(action)
+        frame = frame_from_env(base, info)
+        frames.append(frame)
+        tracks.add_frame(k, frame)
+        if terminated or truncated:
+            break
+    return Recording(frames, base.road, float(base.config["policy_frequency"]), tracks, _rogue_color(base))
+
+
+def _rogue_color(env: object) -> tuple[int, int, int]:
+    """The colour the scenario gives rogue vehicles (config "rogue"."color")."""
+    color = env.unwrapped.config.get("rogue", {}).get("color", ROGUE_COLOR)  # type: ignore[attr-defined]
+    return (int(color[0]), int(color[1]), int(color[2]))
+
+
+def _progress(it: range, enabled: bool, desc: str) -> Iterable[int]:
+    if not enabled:
+        return it
+    from tqdm import tqdm
+
+    return tqdm(it, desc=desc, unit="frame", leave=False)
+
+
+class Camera:
+    """Follows one vehicle id while it is on the road, the ego otherwise."""
+
+    def __init__(self, follow: int = 0) -> None:
+        self.follow = follow
+
+    def centre(self, frame: FrameState) -> np.ndarray:
+        """World point the frame looks at."""
+        pos = frame.position_of(self.follow)
+        if pos is None:
+            pos = frame.position_of(0)
+        return pos if pos is not None else frame.positions.mean(axis=0)
+
+
+def check_follow(frame: FrameState, follow: int) -> None:
+    """The followed vehicle must be the ego or a rogue vehicle on the road at the start."""
+    if follow == 0:
+        return
+    rogue_ids = frame.ids[frame.kinds == KIND_ROGUE]
+    if follow not in rogue_ids:
+        some = ", ".join(str(i) for i in sorted(rogue_ids.tolist())[:12])
+        raise RoguesimError(f"--follow rogue:{follow}: no such rogue vehicle at the start; rogue ids: {some}, ...")
+
+
+def draw_recording(
+    recording: Recording, writer: object, renderer: FrameRenderer, follow: int = 0, frames: int | None = None,
+    progress: bool = False,
+) -> int:
+    """Draw `frames` frames of a recording with each rogue vehicle's actual future; returns the count.
+
+    `writer` takes each frame's bytes (`write`), in `renderer.pixel_format`.
+    """
+    camera = Camera(follow)
+    n = len(recording.frames) if frames is None else min(frames, len(recording.frames))
+    steps = recording.lookahead_steps
+    for k in _progress(range(n), progress, "drawing"):
+        frame = recording.frames[k]
+        actual = actual_tracks(recording.tracks, frame, k, steps, future=True)
+        writer.write(renderer.draw(frame, camera.centre(frame), actual, "actual next 5 s"))  # type: ignore[attr-defined]
+    return n
+
+
+def render_video(
+    out: str | os.PathLike[str],
+    seconds: float = 10.0,
+    seed: int = 0,
+    follow: str | int = "ego",
+    weights: str | os.PathLike[str] | None = None,
+    size: tuple[int, int] = (1280, 320),
+    scaling: float = 5.5,
+    live: bool = False,
+    gif: bool = False,
+    progress: bool = False,
+) -> RenderResult:
+    """Simulate `seconds` of rogue traffic and write a video with MNN look-aheads and actual tracks.
+
+    Default (future) mode simulates the clip plus 5 s first, then draws each frame with every rogue
+    vehicle's actual next 5 s; `live` draws while simulating and shows the actual past 5 s instead.
+    """
+    import time
+
+    from roguesim.video import VideoWriter, video_format
+
+    if not (0 < float(seconds) <= 3600):
+        raise RoguesimError(f"--seconds {seconds}: must be in (0, 3600]")
+    path = Path(out)
+    if gif and path.suffix.lower() != ".gif":
+        path = path.with_suffix(".gif")
+    video_format(path)
+    follow_id = parse_follow(follow)
+    settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
+    t0 = time.perf_counter()
+    env = make_env(seed, seconds, weights)
+    try:
+        fps = float(env.config["policy_frequency"])
+        n = max(int(round(float(seconds) * fps)), 1)
+        horizon = int(round(LOOKAHEAD_SECONDS * fps))
+        check_follow(frame_from_env(env), follow_id)
+        renderer = FrameRenderer(env.road, settings, rogue_color=_rogue_color(env))
+        writer = VideoWriter(path, settings.width, settings.height, fps=fps, pixel_format=renderer.pixel_format)
+        with writer:
+            if live:
+                drawn = _render_live(env, writer, renderer, follow_id, n, horizon, progress)
+                sim_s = 0.0  # interleaved with drawing: all of it counts as drawing time
+            else:
+                recording = record_episode(env, n + horizon, progress)
+                t1 = time.perf_counter()
+                drawn = draw_recording(recording, writer, renderer, follow_id, n, progress)
+                sim_s = t1 - t0
+        draw_s = time.perf_counter() - t0 - sim_s
+        op = env.online_predictor
+        accuracy, table = op.accuracy(), op.accuracy_table()
+        simulated = float(env.time)
+    finally:
+        env.close()
+    return RenderResult(path, drawn, fps, settings.width, settings.height, "live" if live else "future",
+                        sim_s, draw_s, simulated, accuracy, table)
+
+
+def _render_live(
+    env: object, writer: object, renderer: FrameRenderer, follow: int, n: int, horizon: int, progress: bool
+) -> int:
+    """Simulate and draw step by step; the red track is each rogue vehicle's actual past."""
+    base = env.unwrapped  # type: ignore[attr-defined]
+    camera = Camera(follow)
+    tracks = TrackStore(n)
+    action = _idle_action(base)
+    drawn = 0
+    for k in _progress(range(n), progress, "rendering"):
+        _, _, terminated, truncated, info = base.step(action)
+        frame = frame_from_env(base, info)
+        tracks.add_frame(k, frame)
+        actual = actual_tracks(tracks, frame, k, horizon, future=False)
+        writer.write(renderer.draw(frame, camera.centre(frame), actual, "actual past 5 s"))  # type: ignore[attr-defined]
+        drawn += 1
+        if terminated or truncated:
+            break
+    return drawn
+
+
+def run_demo(out: str | os.PathLike[str] = "videos/demo.mp4", progress: bool = False) -> RenderResult:
+    """The packaged demo: 20 s of rogue traffic, seed 0, default weights, camera on the ego."""
+    return render_video(out, seconds=20.0, seed=0, progress=progress)
+
+
+def format_rmse_table(result: RenderResult) -> str:
+    """The live RMSE table of a rendered clip (MNN and constant velocity, per horizon)."""
+    return (f"live accuracy of the look-ahead over {result.simulated_seconds:.1f} simulated seconds "
+            f"(rogue vehicles; field RMSE):\n{result.accuracy_table}")

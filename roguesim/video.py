@@ -33,13 +33,20 @@ def video_format(path: str | os.PathLike[str]) -> str:
     return FORMATS[suffix]
 
 
-def ffmpeg_command(width: int, height: int, fps: float, fmt: str, out: str, crf: int, preset: str) -> list[str]:
-    """The ffmpeg command line that reads raw RGB frames on stdin and writes `out`."""
+# Raw input layouts accepted, with their bytes per pixel ('bgr0' is a 32-bit pygame surface's memory).
+PIXEL_FORMATS = {"rgb24": 3, "bgr24": 3, "bgr0": 4, "rgb0": 4, "0rgb": 4, "0bgr": 4, "bgra": 4, "rgba": 4,
+                 "argb": 4, "abgr": 4}
+
+
+def ffmpeg_command(
+    width: int, height: int, fps: float, fmt: str, out: str, crf: int, preset: str, pixel_format: str = "rgb24"
+) -> list[str]:
+    """The ffmpeg command line that reads raw frames on stdin and writes `out`."""
     import imageio_ffmpeg
 
     cmd = [
         imageio_ffmpeg.get_ffmpeg_exe(), "-nostdin", "-y", "-v", "error",
-        "-f", "rawvideo", "-vcodec", "rawvideo", "-pix_fmt", "rgb24",
+        "-f", "rawvideo", "-vcodec", "rawvideo", "-pix_fmt", pixel_format,
         "-s", f"{width}x{height}", "-r", f"{fps:g}", "-i", "-", "-an",
     ]
     if fmt == "mp4":
@@ -59,7 +66,7 @@ def ffmpeg_command(width: int, height: int, fps: float, fmt: str, out: str, crf:
 
 
 class VideoWriter:
-    """Writes RGB frames (bytes or (H, W, 3) uint8 arrays) to an MP4 or GIF file."""
+    """Writes frames to an MP4 or GIF file: bytes in `pixel_format`, or (H, W, 3) uint8 RGB arrays."""
 
     def __init__(
         self,
@@ -68,8 +75,9 @@ class VideoWriter:
         height: int,
         fps: float = 20.0,
         crf: int = 23,
-        preset: str = "veryfast",
+        preset: str = "superfast",
         queue_frames: int = 32,
+        pixel_format: str = "rgb24",
     ) -> None:
         self.path = Path(path)
         self.fmt = video_format(self.path)
@@ -77,8 +85,10 @@ class VideoWriter:
             raise RoguesimError(f"frame size {width}x{height}: MP4 (yuv420p) needs even width and height")
         if not fps > 0:
             raise RoguesimError(f"fps {fps}: must be positive")
-        self.width, self.height, self.fps = width, height, fps
-        self.frame_bytes = width * height * 3
+        if pixel_format not in PIXEL_FORMATS:
+            raise RoguesimError(f"pixel format {pixel_format!r}: expected one of {', '.join(PIXEL_FORMATS)}")
+        self.width, self.height, self.fps, self.pixel_format = width, height, fps, pixel_format
+        self.frame_bytes = width * height * PIXEL_FORMATS[pixel_format]
         self.frames_written = 0
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -87,7 +97,7 @@ class VideoWriter:
         # ffmpeg creates the temporary file itself, so it gets the usual permissions (umask).
         self._tmp = self.path.with_name(f".{self.path.stem}.{os.getpid()}.{uuid.uuid4().hex[:8]}.partial{self.path.suffix}")
         self._log = tempfile.TemporaryFile()
-        cmd = ffmpeg_command(width, height, fps, self.fmt, str(self._tmp), crf, preset)
+        cmd = ffmpeg_command(width, height, fps, self.fmt, str(self._tmp), crf, preset, pixel_format)
         self._proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=self._log)
         self._queue: queue.Queue[object] = queue.Queue(maxsize=queue_frames)
         self._error: BaseException | None = None
@@ -120,13 +130,17 @@ class VideoWriter:
         if self._error is not None:
             raise RoguesimError(f"{self.path}: ffmpeg failed: {self._ffmpeg_message()}")
         if isinstance(frame, np.ndarray):
+            if self.pixel_format != "rgb24":
+                raise RoguesimError(f"array frames are RGB; this writer takes {self.pixel_format} bytes")
             if frame.shape != (self.height, self.width, 3) or frame.dtype != np.uint8:
                 raise RoguesimError(
                     f"frame shape {frame.shape} {frame.dtype}: expected ({self.height}, {self.width}, 3) uint8"
                 )
             frame = np.ascontiguousarray(frame).tobytes()
         elif len(frame) != self.frame_bytes:
-            raise RoguesimError(f"frame of {len(frame)} bytes: expected {self.frame_bytes} ({self.width}x{self.height} RGB)")
+            raise RoguesimError(
+                f"frame of {len(frame)} bytes: expected {self.frame_bytes} ({self.width}x{self.height} {self.pixel_format})"
+            )
         self._queue.put(frame)
         self.frames_written += 1
 

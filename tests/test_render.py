@@ -19,7 +19,6 @@ from roguesim.render import (
     TrackStore,
     _RoadBackground,
     actual_tracks,
-    as_image,
     frame_is_blank,
     world_to_pixels,
 )
@@ -97,7 +96,7 @@ def test_frame_shows_road_vehicles_and_overlays_near_the_rogue_car(road):
     for k in range(120):  # the rogue car's actual path: straight ahead at 1.4 m per step
         tracks.add(k, np.array([9]), np.array([[240.0 + 1.4 * (k - 10), 12.0]]))
     actual = actual_tracks(tracks, frame, 10, 100, future=True)
-    img = as_image(renderer.draw(frame, frame.position_of(0), actual), settings)
+    img = renderer.draw_rgb(frame, frame.position_of(0), actual)
     assert img.shape == (160, 960, 3)
     assert not frame_is_blank(img)
     rx, ry = world_to_pixels(frame.positions[2], renderer.surface.origin, settings.scaling)
@@ -118,7 +117,7 @@ def test_overlays_can_be_switched_off(road):
     settings = RenderSettings(width=640, height=160, lookahead=False, actual=False, hud=False)
     renderer = FrameRenderer(road, settings)
     frame = scene()
-    img = as_image(renderer.draw(frame, frame.position_of(0)), settings)
+    img = renderer.draw_rgb(frame, frame.position_of(0))
     # Only the ego car is green (stock ego colour); it sits at 0.3 of the width.
     ys, xs = np.nonzero(greenish(img))
     assert xs.size and xs.max() < 0.3 * 640 + 20
@@ -128,8 +127,8 @@ def test_hud_text_is_drawn(road):
     frame = scene()
     with_hud = FrameRenderer(road, RenderSettings(width=640, height=160))
     without = FrameRenderer(road, RenderSettings(width=640, height=160, hud=False))
-    a = np.frombuffer(with_hud.draw(frame, frame.position_of(0)), np.uint8).reshape(160, 640, 3)
-    b = np.frombuffer(without.draw(frame, frame.position_of(0)), np.uint8).reshape(160, 640, 3)
+    a = with_hud.draw_rgb(frame, frame.position_of(0))
+    b = without.draw_rgb(frame, frame.position_of(0))
     top = (a[:20] != b[:20]).any(-1)
     assert top.sum() > 200  # text and its box in the top band
     assert (a[20:] == b[20:]).all(-1).mean() > 0.9
@@ -162,5 +161,8 @@ def test_bad_settings_raise_roguesim_error(kwargs):
 
 
 def test_blank_frame_detection():
-    assert frame_is_blank(bytes(30))
-    assert not frame_is_blank(bytes([0, 0, 0, 9, 9, 9]))
+    assert frame_is_blank(np.zeros((4, 5, 3), np.uint8))
+    assert frame_is_blank(np.full((4, 5, 3), 100, np.uint8))
+    img = np.zeros((4, 5, 3), np.uint8)
+    img[1, 2, 0] = 9
+    assert not frame_is_blank(img)

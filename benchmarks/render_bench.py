@@ -1,0 +1,113 @@
+"""Frames per second of drawing rogue-traffic video frames, side by side on the same recorded frames.
+
+    python benchmarks/render_bench.py [--frames 200] [--size 1280x320] [--seed 0] [--weights W]
+
+Simulates the scenario once (with the online MNN predictor) and records the frames, then times,
+on those same frames: highway-env's stock `env.render()` (rgb_array, for reference), our frame
+without overlays, with overlays and HUD, the same with point-by-point `pos2pix` conversion of the
+overlay points instead of the vectorised one, and with overlays plus H.264 encoding (background
+ffmpeg, file closed). Simulation time is not included in any figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def main() -> int:
+    """Run the benchmark and print one line per stage."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--size", default="1280x320")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--weights", default=None, help="MNN weights (default: the packaged default)")
+    args = ap.parse_args()
+
+    from roguesim.render import (
+        Camera,
+        FrameRenderer,
+        RenderSettings,
+        actual_tracks,
+        make_env,
+        parse_size,
+        record_episode,
+    )
+    from roguesim.video import VideoWriter
+
+    width, height = parse_size(args.size)
+    n = args.frames
+    env = make_env(args.seed, n / 20 + 5.0, args.weights)
+    t = time.perf_counter()
+    recording = record_episode(env, n + recording_horizon(env))
+    sim = time.perf_counter() - t
+    frames = recording.frames[:n]
+    steps = recording.lookahead_steps
+    actual = [actual_tracks(recording.tracks, f, k, steps, future=True) for k, f in enumerate(frames)]
+    camera = Camera(0)
+    centres = [camera.centre(f) for f in frames]
+    rogue = [int(np.count_nonzero(f.kinds == 1)) for f in frames]
+    preds = [int(f.pred_ids.size) for f in frames]
+    print(f"scenario: {len(frames[0].ids)} vehicles, {np.mean(rogue):.0f} rogue, {np.mean(preds):.0f} with "
+          f"look-aheads per frame on average; {len(frames)} frames {width}x{height}; "
+          f"simulation {len(recording.frames) / sim:.0f} steps/s (not counted below)")
+
+    def bench(label: str, fn, reps: int = 1) -> None:  # type: ignore[no-untyped-def]
+        fn(0)  # warm-up: fonts, caches, first-touch allocations
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            for k in range(len(frames)):
+                fn(k)
+        dt = (time.perf_counter() - t0) / (reps * len(frames))
+        print(f"{label:<44s} {1 / dt:8.0f} frames/s  {dt * 1e3:6.2f} ms/frame")
+
+    # Stock highway-env frame of the live env's final state: road, vehicles, surfarray capture.
+    env.unwrapped.config.update(screen_width=width, screen_height=height)
+    env.unwrapped.render_mode = "rgb_array"
+    bench("highway-env env.render() (stock, reference)", lambda k: env.unwrapped.render())
+
+    bare = FrameRenderer(recording.road, RenderSettings(width=width, height=height, hud=False, labels=False,
+                                                        lookahead=False, actual=False),
+                         rogue_color=recording.rogue_color)
+    bench("render only (road, vehicles, capture)", lambda k: bare.draw(frames[k], centres[k]))
+
+    full = FrameRenderer(recording.road, RenderSettings(width=width, height=height), rogue_color=recording.rogue_color)
+    bench("render + overlays + HUD", lambda k: full.draw(frames[k], centres[k], actual[k], "actual"))
+
+    def pointwise(k: int) -> None:
+        # The overlays' world->pixel conversion done one point at a time with highway-env's pos2pix.
+        full.draw(frames[k], centres[k], actual[k], "actual")
+        surf = full.surface
+        for pts in [*actual[k].values(), *frames[k].pred_positions]:
+            [surf.pos2pix(x, y) for x, y in pts]
+
+    bench("  (+ the same points through pos2pix, each)", pointwise)
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "bench.mp4")
+        t0 = time.perf_counter()
+        with VideoWriter(path, width, height, fps=recording.fps, pixel_format=full.pixel_format) as writer:
+            for k in range(len(frames)):
+                writer.write(full.draw(frames[k], centres[k], actual[k], "actual"))
+        dt = (time.perf_counter() - t0) / len(frames)
+        size = os.path.getsize(path)
+    print(f"{'render + overlays + HUD + H.264 encode':<44s} {1 / dt:8.0f} frames/s  {dt * 1e3:6.2f} ms/frame"
+          f"  ({size / 1e3 / (len(frames) / recording.fps):.0f} kB per second of video)")
+    env.close()
+    return 0
+
+
+def recording_horizon(env) -> int:  # type: ignore[no-untyped-def]
+    """Frames of the 5 s look-ahead at the env's frame rate."""
+    from roguesim.render import LOOKAHEAD_SECONDS
+
+    return int(round(LOOKAHEAD_SECONDS * env.unwrapped.config["policy_frequency"]))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
