@@ -10,6 +10,7 @@ half-written file.
 
 from __future__ import annotations
 
+import csv
 import hashlib
 import io
 import json
@@ -441,7 +442,11 @@ def _read_csv(path: Path) -> pa.Table:
         raise RoguesimError(f"{path}: cannot read: {exc.strerror or exc}") from None
     if not head.strip():
         raise RoguesimError(f"{path}: empty file")
-    header = [h.strip().strip('"') for h in head.decode("utf-8", "replace").rstrip("\r\n").split(",")]
+    try:
+        first = head.decode("utf-8", "replace").splitlines()[0]
+        header = [h.strip() for h in next(csv.reader([first]), [])]
+    except (csv.Error, IndexError):
+        raise RoguesimError(f"{path}: malformed CSV header") from None
     missing = [name for name in COLUMN_NAMES if name not in header]
     if missing:
         raise RoguesimError(f"{path}: missing column {missing[0]!r}")
@@ -454,7 +459,7 @@ def _read_csv(path: Path) -> pa.Table:
     )
     try:
         table = pacsv.read_csv(path, convert_options=convert)
-    except pa.ArrowInvalid:
+    except pa.ArrowException:
         raise _diagnose_csv(path) from None
     for col in COLUMNS:
         arr = table.column(col.name)
@@ -471,7 +476,7 @@ def _diagnose_csv(path: Path) -> RoguesimError:
                                    strings_can_be_null=True)
     try:
         table = pacsv.read_csv(path, convert_options=convert)
-    except pa.ArrowInvalid as exc:
+    except pa.ArrowException as exc:
         return RoguesimError(f"{path}: malformed CSV ({_short(exc)})")
     for col in COLUMNS:
         if pa.types.is_string(col.type):

@@ -355,15 +355,36 @@ def test_unknown_format_and_columns():
         dataset.table_from_columns(cols)
 
 
+# ROGUESIM_FUZZ_EXAMPLES=N runs the two reader fuzz tests below with N examples each (default 60).
 _VALID_CSV = dataset.encode_table(dataset.synthetic_table(n_vehicles=2, frames=3), "csv").decode()
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=int(os.environ.get("ROGUESIM_FUZZ_EXAMPLES", "60")), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(cut=st.integers(0, len(_VALID_CSV)), junk=st.text(max_size=12), pos=st.integers(0, len(_VALID_CSV)))
 def test_reader_fails_only_with_roguesim_error(tmp_path, cut, junk, pos):
     text = _VALID_CSV[:pos] + junk + _VALID_CSV[pos:cut] if pos < cut else _VALID_CSV[:cut] + junk
     path = tmp_path / "episode_000000.csv"
     path.write_text(text, encoding="utf-8", errors="surrogatepass")
+    try:
+        table = dataset.read_episode_file(path, dt=DT, episode=0)
+    except RoguesimError as exc:
+        assert "\n" not in str(exc)
+    else:
+        assert table.schema.equals(dataset.SCHEMA)
+
+
+_VALID_PARQUET = dataset.encode_table(dataset.synthetic_table(n_vehicles=2, frames=3), "parquet")
+
+
+@settings(max_examples=int(os.environ.get("ROGUESIM_FUZZ_EXAMPLES", "60")), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(edits=st.lists(st.tuples(st.integers(0, len(_VALID_PARQUET) - 1), st.integers(0, 255)), min_size=1,
+                      max_size=4), cut=st.integers(1, len(_VALID_PARQUET)))
+def test_parquet_reader_fails_only_with_roguesim_error(tmp_path, edits, cut):
+    data = bytearray(_VALID_PARQUET)
+    for pos, value in edits:
+        data[pos] = value
+    path = tmp_path / "episode_000000.parquet"
+    path.write_bytes(bytes(data[:cut]))
     try:
         table = dataset.read_episode_file(path, dt=DT, episode=0)
     except RoguesimError as exc:
