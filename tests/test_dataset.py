@@ -356,10 +356,12 @@ def test_unknown_format_and_columns():
 
 
 # ROGUESIM_FUZZ_EXAMPLES=N runs the two reader fuzz tests below with N examples each (default 60).
+_FUZZ = settings(max_examples=int(os.environ.get("ROGUESIM_FUZZ_EXAMPLES", "60")), deadline=None,
+                 suppress_health_check=[HealthCheck.function_scoped_fixture])
 _VALID_CSV = dataset.encode_table(dataset.synthetic_table(n_vehicles=2, frames=3), "csv").decode()
 
 
-@settings(max_examples=int(os.environ.get("ROGUESIM_FUZZ_EXAMPLES", "60")), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@_FUZZ
 @given(cut=st.integers(0, len(_VALID_CSV)), junk=st.text(max_size=12), pos=st.integers(0, len(_VALID_CSV)))
 def test_reader_fails_only_with_roguesim_error(tmp_path, cut, junk, pos):
     text = _VALID_CSV[:pos] + junk + _VALID_CSV[pos:cut] if pos < cut else _VALID_CSV[:cut] + junk
@@ -376,7 +378,7 @@ def test_reader_fails_only_with_roguesim_error(tmp_path, cut, junk, pos):
 _VALID_PARQUET = dataset.encode_table(dataset.synthetic_table(n_vehicles=2, frames=3), "parquet")
 
 
-@settings(max_examples=int(os.environ.get("ROGUESIM_FUZZ_EXAMPLES", "60")), deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@_FUZZ
 @given(edits=st.lists(st.tuples(st.integers(0, len(_VALID_PARQUET) - 1), st.integers(0, 255)), min_size=1,
                       max_size=4), cut=st.integers(1, len(_VALID_PARQUET)))
 def test_parquet_reader_fails_only_with_roguesim_error(tmp_path, edits, cut):
