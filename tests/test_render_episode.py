@@ -1,0 +1,181 @@
+"""Whole clips of rogue traffic: `roguesim render` and `roguesim demo`, decoded and checked.
+
+Clips are short and small (4-5 s at 640x160) except the demo, which runs as a user would.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+from roguesim.cli import main
+from roguesim.render import (
+    KIND_ROGUE,
+    Camera,
+    FrameRenderer,
+    RenderSettings,
+    frame_from_env,
+    frame_is_blank,
+    make_env,
+    record_episode,
+    render_video,
+    world_to_pixels,
+)
+
+SIZE = (640, 160)
+SEED = 3
+SECONDS = 4.5  # look-aheads need 3 s of history, so the last 1.5 s of the clip has them
+WEIGHTS = "ngsim"  # a packaged name (--weights); the demo test runs on the packaged default
+
+
+def headless_env() -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    env["SDL_VIDEODRIVER"] = "dummy"  # the driver under which stock highway-env frames are black
+    return env
+
+
+def greenish(img: np.ndarray) -> np.ndarray:
+    g = img.astype(int)
+    return (g[..., 1] - g[..., 0] > 60) & (g[..., 1] - g[..., 2] > 40)
+
+
+def reddish(img: np.ndarray) -> np.ndarray:
+    g = img.astype(int)
+    return (g[..., 0] - g[..., 1] > 60) & (g[..., 0] - g[..., 2] > 40)
+
+
+def overlay_spots(seed: int, frames: int) -> list[tuple[int, int, int]]:
+    """(frame, x, y) pixels of rogue vehicles with a look-ahead, away from the (green) ego car.
+
+    Found by simulating the same seed in this process: the scenario is deterministic.
+    """
+    env = make_env(seed, frames / 20, WEIGHTS)
+    recording = record_episode(env, frames)
+    env.close()
+    settings = RenderSettings(width=SIZE[0], height=SIZE[1])
+    renderer = FrameRenderer(recording.road, settings)
+    camera = Camera(0)
+    spots = []
+    for k in range(frames // 2, frames):
+        frame = recording.frames[k]
+        origin = renderer.camera_origin(camera.centre(frame))
+        ego = world_to_pixels(frame.position_of(0), origin, settings.scaling)
+        for vid in frame.pred_ids.tolist():
+            x, y = world_to_pixels(frame.position_of(vid), origin, settings.scaling)
+            if 10 < x < SIZE[0] - 120 and 10 < y < SIZE[1] - 10 and not (-40 < ego[0] - x < 140 and abs(ego[1] - y) < 12):
+                spots.append((k, int(x), int(y)))
+    return spots
+
+
+def test_render_cli_headless_under_dummy_driver(tmp_path):
+    out = tmp_path / "clip.mp4"
+    proc = subprocess.run(
+        [sys.executable, "-m", "roguesim", "render", "--out", str(out), "--seconds", str(SECONDS),
+         "--seed", str(SEED), "--size", f"{SIZE[0]}x{SIZE[1]}", "--weights", WEIGHTS, "--no-progress"],
+        env=headless_env(), capture_output=True, text=True, timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "90 frames, 640x160, 20 fps" in proc.stdout
+    assert "MNN" in proc.stdout and "constant velocity" in proc.stdout  # the live RMSE table
+    meta = iio.immeta(out)
+    video = iio.imread(out)
+    assert meta["fps"] == 20.0 and meta["codec"] == "h264"
+    assert video.shape == (90, SIZE[1], SIZE[0], 3)
+    assert not any(frame_is_blank(f) for f in video)
+    assert video.mean() > 60  # grey road, not black
+
+    spots = overlay_spots(SEED, 90)
+    assert len(spots) >= 5
+    hits_green = hits_red = 0
+    for k, x, y in spots:
+        ahead = video[k, y - 10 : y + 10, x + 14 : x + 110]  # past the car's nose, 0.7..5 s of look-ahead
+        hits_green += greenish(ahead).sum() > 10
+        hits_red += reddish(ahead).sum() > 3
+    # Nearly every rogue car with a look-ahead shows green and red ahead of it in the decoded video.
+    assert hits_green >= 0.8 * len(spots)
+    assert hits_red >= 0.6 * len(spots)
+
+
+def test_camera_follows_a_rogue_vehicle(tmp_path):
+    env = make_env(SEED, 1.0, WEIGHTS)
+    start = frame_from_env(env)
+    color = np.array(env.config["rogue"]["color"])
+    env.close()
+    rogue_id = int(start.ids[start.kinds == KIND_ROGUE][0])
+    out = tmp_path / "follow.mp4"
+    result = render_video(out, seconds=1.0, seed=SEED, follow=f"rogue:{rogue_id}", size=SIZE, weights=WEIGHTS)
+    assert result.frames == 20
+    video = iio.imread(out)
+    # The followed car sits at 0.3 of the frame width in every frame, in the rogue colour.
+    x = int(0.3 * SIZE[0])
+    for img in video[::5]:
+        column = img[:, x - 3 : x + 4].astype(int)
+        assert (np.abs(column - color).sum(-1) < 60).sum() > 5
+
+
+def test_live_mode_draws_the_actual_past(tmp_path):
+    out = tmp_path / "live.mp4"
+    result = render_video(out, seconds=SECONDS, seed=SEED, size=SIZE, live=True, weights=WEIGHTS)
+    assert result.mode == "live" and result.frames == 90
+    video = iio.imread(out)
+    assert video.shape[0] == 90
+    spots = overlay_spots(SEED, 90)
+    behind = sum(reddish(video[k, y - 10 : y + 10, max(x - 110, 0) : x - 14]).sum() > 3 for k, x, y in spots)
+    ahead = sum(greenish(video[k, y - 10 : y + 10, x + 14 : x + 110]).sum() > 10 for k, x, y in spots)
+    assert behind >= 0.6 * len(spots)  # red trails behind the cars (their past) ...
+    assert ahead >= 0.8 * len(spots)  # ... and the green look-ahead is still ahead
+
+
+def test_gif_option_from_the_command_line(tmp_path, capsys):
+    rc = main(["render", "--out", str(tmp_path / "clip.mp4"), "--seconds", "0.5", "--seed", "1",
+               "--size", "320x80", "--gif", "--weights", WEIGHTS, "--no-progress"])
+    assert rc == 0
+    gif = tmp_path / "clip.gif"
+    assert gif.exists() and not (tmp_path / "clip.mp4").exists()
+    assert iio.imread(gif).shape[:3] == (10, 80, 320)
+    assert iio.immeta(gif)["duration"] == 50
+    assert str(gif) in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--follow", "rogue:99999"], "rogue:99999"),
+        (["--follow", "truck"], "'truck'"),
+        (["--size", "641x160"], "641x160"),
+        (["--size", "wide"], "'wide'"),
+        (["--seconds", "0"], "--seconds"),
+        (["--weights", "no-such-weights"], "no-such-weights"),
+    ],
+)
+def test_bad_input_is_one_line_and_status_2(tmp_path, capsys, args, message):
+    out = tmp_path / "clip.mp4"
+    rc = main(["render", "--out", str(out), "--no-progress", "--weights", WEIGHTS, *args])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not list(tmp_path.iterdir())  # no video, no temporary file
+
+
+def test_bad_extension_is_rejected(tmp_path, capsys):
+    assert main(["render", "--out", str(tmp_path / "clip.avi"), "--no-progress"]) == 2
+    assert ".avi" in capsys.readouterr().err
+
+
+def test_demo_with_no_arguments_writes_videos_demo_mp4(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "roguesim", "demo", "--no-progress"], cwd=tmp_path,
+                          env=headless_env(), capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = Path(tmp_path, "videos", "demo.mp4")
+    meta = iio.immeta(out)
+    assert meta["fps"] == 20.0 and meta["size"] == (1280, 320)
+    assert meta["duration"] == pytest.approx(20.0)
+    assert "live RMSE" in proc.stdout and "1 s" in proc.stdout and "5 s" in proc.stdout
+    last = iio.imread(out, index=399)
+    assert greenish(last).sum() > 100 and reddish(last).sum() > 30
