@@ -57,7 +57,7 @@ class RenderSettings:
 
     def __post_init__(self) -> None:
         if not (16 <= self.width <= 7680 and 16 <= self.height <= 4320):
-            raise RoguesimError(f"frame size {self.width}x{self.height}: each side must be 16..7680")
+            raise RoguesimError(f"frame size {self.width}x{self.height}: width must be 16..7680, height 16..4320")
         if not (0.2 <= self.scaling <= 100.0):
             raise RoguesimError(f"scaling {self.scaling}: must be 0.2..100 pixels per metre")
 
@@ -109,10 +109,6 @@ class TrackStore:
         rogue = frame.kinds == KIND_ROGUE
         self.add(index, frame.ids[rogue], frame.positions[rogue])
 
-    def ids(self) -> list[int]:
-        """Ids of every vehicle recorded."""
-        return list(self._tracks)
-
     def future(self, vehicle_id: int, index: int, steps: int) -> np.ndarray:
         """Positions at frames index..index+steps while the vehicle stays on the road, (k, 2)."""
         return self._run(vehicle_id, index, min(index + steps + 1, self.n_frames), forward=True)
@@ -161,7 +157,7 @@ def _plot(pixels: np.ndarray, xy: np.ndarray, colors: np.ndarray, brush: np.ndar
 def dashed_pixels(
     lines: Sequence[np.ndarray], colors: np.ndarray, on: int = 2, off: int = 2
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Pixels of dashed polylines: segment i is drawn when (i // on) is even-numbered in on+off steps.
+    """Pixels of dashed polylines: segment i (point i to i+1) is drawn when i mod (on + off) < on.
 
     `lines` are (k_j, 2) float pixel coordinates; segment i of every line gets colour `colors[i]`.
     Returns ((p, 2) int pixels, (p, 3) colours), sampled densely enough to leave no gaps.
@@ -216,7 +212,7 @@ class _VehicleSprites:
             pygame.draw.rect(img, light, (pix(t + length - hl), pix(full / 2 - (1.4 * width) / 3), pix(hl), pix(hw)), 0)
             pygame.draw.rect(img, light, (pix(t + length - hl), pix(full / 2 + (0.6 * width) / 5), pix(hl), pix(hw)), 0)
             pygame.draw.rect(img, VehicleGraphics.BLACK, rect, 1)
-            img = self._cache[key] = img
+            self._cache[key] = img
         return img
 
     def draw(self, pix: tuple[int, int], heading: float, length: float, width: float, color: tuple[int, ...]) -> None:
@@ -339,9 +335,10 @@ class FrameRenderer:
         actual: dict[int, np.ndarray] | None = None,
         actual_label: str = "actual",
     ) -> bytes:
-        """Draw one frame looking at world point `centre` and return it as RGB bytes (H*W*3).
+        """Draw one frame looking at world point `centre`; returns its bytes in `self.pixel_format`.
 
-        `actual` maps rogue ids to their actual trajectory (k, 2) in world metres (future or past).
+        `actual` maps rogue ids to their actual trajectory (k, 2) in world metres (future or past);
+        `actual_label` names it in the legend. `draw_rgb` gives an RGB array instead.
         """
         s = self.settings
         surf = self.surface
@@ -385,7 +382,8 @@ class FrameRenderer:
         pix = world_to_pixels(frame.positions, origin, self.surface.scaling)
         in_view = self._in_view(pix)
         idx = np.flatnonzero(in_view)
-        colors = [CRASHED_COLOR if c else self.colors[k] for k, c in zip(frame.kinds[idx].tolist(), frame.crashed[idx].tolist())]
+        kinds, crashed = frame.kinds[idx].tolist(), frame.crashed[idx].tolist()
+        colors = [CRASHED_COLOR if c else self.colors[k] for k, c in zip(kinds, crashed)]
         for p, h, ln, wd, col in zip(
             pix[idx].tolist(), frame.headings[idx].tolist(), frame.lengths[idx].tolist(),
             frame.widths[idx].tolist(), colors,
@@ -517,8 +515,7 @@ def actual_tracks(
 
 # ----- episodes: simulate, record, draw, encode ------------------------------------------------------
 
-HORIZONS = (1.0, 2.0, 3.0, 4.0, 5.0)  # seconds at which the live RMSE is reported
-LOOKAHEAD_SECONDS = 5.0
+LOOKAHEAD_SECONDS = 5.0  # the look-ahead horizon drawn, and the actual track drawn against it
 
 
 def parse_follow(text: str | int) -> int:

@@ -166,3 +166,24 @@ def test_blank_frame_detection():
     img = np.zeros((4, 5, 3), np.uint8)
     img[1, 2, 0] = 9
     assert not frame_is_blank(img)
+
+
+@pytest.mark.parametrize("heading", [0.0, 0.01, 0.2, -0.5])
+def test_vehicle_pictures_match_highway_env(heading):
+    from highway_env.vehicle.behavior import IDMVehicle
+    from highway_env.vehicle.graphics import VehicleGraphics
+
+    from roguesim.render import _VehicleSprites
+
+    size = (200, 100)
+    ours = WorldSurface(size, 0, pygame.Surface(size))
+    stock = WorldSurface(size, 0, pygame.Surface(size))
+    for surf in (ours, stock):
+        surf.fill((100, 100, 100))
+        surf.origin = np.array([-10.0, -5.0])
+    road = Road(RoadNetwork.straight_road_network(2))
+    v = IDMVehicle(road, np.array([7.3, 3.1]), heading)  # the scenario's cars (no tyres drawn)
+    v.LENGTH, v.WIDTH, v.color = 10.0, 2.5, (230, 40, 200)
+    VehicleGraphics.display(v, stock, offscreen=True)
+    _VehicleSprites(ours).draw(ours.vec2pix(v.position), heading, 10.0, 2.5, (230, 40, 200))
+    assert np.array_equal(pygame.surfarray.array3d(ours), pygame.surfarray.array3d(stock))
