@@ -81,10 +81,11 @@ COLUMNS: tuple[Column, ...] = (
     Column("lane", pa.int16(), "", "Index of the lane closest to the vehicle (0 = leftmost)."),
     Column("length", pa.float64(), "m", "Vehicle length."),
     Column("width", pa.float64(), "m", "Vehicle width."),
-    Column("vehicle_class", pa.string(), "", "Vehicle class name (e.g. car, truck)."),
+    Column("vehicle_class", pa.string(), "", "Vehicle class name (small_car, car, suv, van, truck, "
+           "heavy_truck)."),
     Column("is_rogue", pa.bool_(), "", "True for rogue vehicles."),
     Column("behaviour", pa.string(), "", "Behaviour label: 'normal', 'ego', or the rogue behaviour "
-           "(e.g. zigzag, cutin, speeding, tailgating)."),
+           "(zigzag, cutin, speeding, tailgating)."),
     Column("crashed", pa.bool_(), "", "True once the vehicle has collided (highway-env then brakes it "
            "to a stop)."),
     Column("leader_id", pa.int32(), "", "vehicle_id of the nearest vehicle ahead in the same lane, -1 when none."),
