@@ -60,6 +60,11 @@ class GenerateSettings:
     frequency: int = 20  # [Hz] simulation and sampling frequency
     env_config: Mapping[str, Any] = field(default_factory=dict)  # further rogue-highway-v0 keys
 
+    def __post_init__(self) -> None:
+        # 60 and 60.0 must give the same bytes (JSON writes them differently).
+        if isinstance(self.duration, (int, np.integer)) and not isinstance(self.duration, bool):
+            object.__setattr__(self, "duration", float(self.duration))
+
     def validate(self) -> None:
         """Raise RoguesimError naming the first bad setting."""
         def need(ok: bool, name: str, value: Any, why: str) -> None:
@@ -138,8 +143,6 @@ def settings_from_options(episodes: int | None = None, duration: float | None = 
     given = {"episodes": episodes, "duration": duration, "rogues": rogues, "normals": normals,
              "seed": seed, "fmt": fmt, "frequency": frequency}
     values.update({k: v for k, v in given.items() if v is not None})
-    if isinstance(values.get("duration"), int):
-        values["duration"] = float(values["duration"])
     settings = GenerateSettings(**values)
     settings.validate()
     return settings
@@ -297,8 +300,8 @@ def run_episode(settings: GenerateSettings, index: int,
         "versions": package_versions(),
         "generator": {
             "base_seed": settings.seed,
-            "episode_seed_rule": "numpy SeedSequence([base_seed, episode]).generate_state(2, uint32) "
-                                 "-> 63-bit integer",
+            "episode_seed_rule": "s = numpy.random.SeedSequence([base_seed, episode]).generate_state(2, "
+                                 "numpy.uint32); seed = ((s[1] << 32) | s[0]) >> 1",
             "settings": settings.to_dict(),
         },
     }

@@ -267,3 +267,18 @@ def test_progress_bars_over_episodes_and_frames(tmp_path, capsys, monkeypatch):
 def test_ray_backend_gives_the_same_bytes(small, tmp_path):
     generate_dataset(tmp_path, SMALL, backend="ray", workers=2, progress=False)
     assert _files(tmp_path) == _files(small)
+
+
+def test_integer_and_float_durations_give_the_same_bytes(tmp_path):
+    a = GenerateSettings(episodes=1, duration=1, rogues=1, normals=1)
+    b = GenerateSettings(episodes=1, duration=1.0, rogues=1, normals=1)
+    generate_dataset(tmp_path / "a", a, progress=False)
+    generate_dataset(tmp_path / "b", b, progress=False)
+    assert _files(tmp_path / "a") == _files(tmp_path / "b")
+
+
+def test_seed_rule_in_metadata_is_the_one_used(small):
+    info = dataset.list_episodes(small)[1]
+    s = np.random.SeedSequence([7, 1]).generate_state(2, np.uint32)
+    assert info.seed == ((int(s[1]) << 32) | int(s[0])) >> 1
+    assert "SeedSequence([base_seed, episode])" in info.metadata["generator"]["episode_seed_rule"]
