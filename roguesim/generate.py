@@ -425,7 +425,8 @@ def _generate(out: Path, settings: GenerateSettings, workers: int, ray: Any, res
         totals["rows"] += episode.rows
         totals["bytes"] += len(episode.data)
 
-    with _Progress(settings, len(todo), skipped, progress) as bar:
+    # Ray tasks report no frames, so only the local backend gets the frame bar.
+    with _Progress(settings, len(todo), skipped, progress, frames=ray is None) as bar:
         if ray is not None and todo:
             _run_ray(ray, settings, todo, workers, write, bar)
         elif workers == 1 or len(todo) <= 1:
@@ -441,7 +442,7 @@ def _generate(out: Path, settings: GenerateSettings, workers: int, ray: Any, res
 class _Progress:
     """tqdm bars over episodes and, for long episodes, over frames; silent when disabled."""
 
-    def __init__(self, settings: GenerateSettings, todo: int, done: int, enabled: bool) -> None:
+    def __init__(self, settings: GenerateSettings, todo: int, done: int, enabled: bool, frames: bool) -> None:
         self.enabled = enabled
         self.episodes = None
         self.frame_bar = None
@@ -451,7 +452,7 @@ class _Progress:
 
         self.episodes = tqdm(total=todo + done, initial=done, unit="episode", desc="episodes",
                              dynamic_ncols=True)
-        if settings.steps >= LONG_EPISODE_FRAMES and todo:
+        if frames and settings.steps >= LONG_EPISODE_FRAMES and todo:
             self.frame_bar = tqdm(total=todo * settings.steps, unit="frame", desc="frames",
                                   dynamic_ncols=True, leave=False)
 
