@@ -90,19 +90,37 @@ class FrameState:
 
 
 class TrackStore:
-    """Every rogue vehicle's position in every frame (NaN where absent): the actual past and future."""
+    """Rogue vehicles' positions over the last `capacity` frames: their actual past and future.
 
-    def __init__(self, n_frames: int) -> None:
-        self.n_frames = n_frames
-        self._tracks: dict[int, np.ndarray] = {}
+    A ring per vehicle id (NaN where the vehicle was absent), so memory stays bounded however long
+    the clip: a streamed render keeps only the look-ahead horizon. Frames are added in order.
+    """
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = max(int(capacity), 1)
+        self.latest = -1  # newest frame index added
+        self._ring: dict[int, np.ndarray] = {}
+        self._last: dict[int, int] = {}  # last frame index each id was seen
 
     def add(self, index: int, ids: np.ndarray, positions: np.ndarray) -> None:
-        """Record the positions of vehicles `ids` at frame `index`."""
+        """Record the positions of vehicles `ids` at frame `index` (not older than the newest frame)."""
+        if index < self.latest:
+            raise ValueError(f"TrackStore: frame {index} added after frame {self.latest}")
+        cap = self.capacity
         for vid, pos in zip(ids.tolist(), positions):
-            track = self._tracks.get(vid)
-            if track is None:
-                track = self._tracks[vid] = np.full((self.n_frames, 2), np.nan)
-            track[index] = pos
+            ring = self._ring.get(vid)
+            if ring is None:
+                ring = self._ring[vid] = np.full((cap, 2), np.nan)
+            else:
+                # Frames the vehicle missed must not show what the ring held `capacity` frames ago.
+                missed = np.arange(self._last[vid] + 1, index)[-cap:]
+                ring[missed % cap] = np.nan
+            ring[index % cap] = pos
+            self._last[vid] = index
+        if index > self.latest and index % cap == 0:
+            for vid in [v for v, last in self._last.items() if last <= index - cap]:
+                del self._ring[vid], self._last[vid]  # gone for longer than the window
+        self.latest = max(self.latest, index)
 
     def add_frame(self, index: int, frame: FrameState) -> None:
         """Record the rogue vehicles of one frame."""
@@ -110,20 +128,29 @@ class TrackStore:
         self.add(index, frame.ids[rogue], frame.positions[rogue])
 
     def future(self, vehicle_id: int, index: int, steps: int) -> np.ndarray:
-        """Positions at frames index..index+steps while the vehicle stays on the road, (k, 2)."""
-        return self._run(vehicle_id, index, min(index + steps + 1, self.n_frames), forward=True)
+        """Positions at frames index..index+steps (as far as recorded) while the vehicle stays, (k, 2)."""
+        return self._run(vehicle_id, index, index + steps + 1, forward=True)
 
     def past(self, vehicle_id: int, index: int, steps: int) -> np.ndarray:
         """Positions at frames index, index-1, ..., index-steps (newest first), (k, 2)."""
-        return self._run(vehicle_id, max(index - steps, 0), index + 1, forward=False)
+        return self._run(vehicle_id, index - steps, index + 1, forward=False)
 
     def _run(self, vehicle_id: int, start: int, stop: int, forward: bool) -> np.ndarray:
-        track = self._tracks.get(vehicle_id)
-        if track is None or stop <= start:
+        ring = self._ring.get(vehicle_id)
+        if ring is None:
             return np.zeros((0, 2))
-        pts = track[start:stop] if forward else track[start:stop][::-1]
-        # The run ends at the first frame the vehicle is absent (it left the road; a recycled
-        # vehicle comes back with a new id).
+        oldest = max(self.latest - self.capacity + 1, 0)
+        if forward and start < oldest:
+            return np.zeros((0, 2))  # that frame has left the window: its future is unknown here
+        start = max(start, oldest)
+        stop = min(stop, self._last[vehicle_id] + 1)
+        if stop <= start:
+            return np.zeros((0, 2))
+        pts = ring[np.arange(start, stop) % self.capacity]
+        if not forward:
+            pts = pts[::-1]
+        # The run ends at the first frame the vehicle is absent (before it appeared, or after it
+        # left the road: a recycled vehicle comes back with a new id).
         gaps = np.flatnonzero(np.isnan(pts[:, 0]))
         return pts[: gaps[0]] if gaps.size else pts
 
@@ -733,40 +760,34 @@ def render_video(
 ) -> RenderResult:
     """Simulate `seconds` of rogue traffic and write a video with MNN look-aheads and actual tracks.
 
-    Default (future) mode simulates the clip plus 5 s first, then draws each frame with every rogue
-    vehicle's actual next 5 s; `live` draws while simulating and shows the actual past 5 s instead.
+    Default (future) mode: the simulation runs 5 s ahead of the drawing, so each frame shows every
+    rogue vehicle's actual next 5 s (red) against the look-ahead the online predictor made at that
+    moment (green); memory holds only those 5 s. `live` draws each step as it is simulated and shows
+    the actual past 5 s instead.
     """
     import time
 
     from roguesim.video import VideoWriter, video_format
 
-    if not (0 < float(seconds) <= 3600):
-        raise RoguesimError(f"--seconds {seconds}: must be in (0, 3600]")
+    if not (0 < float(seconds) <= 24 * 3600):
+        raise RoguesimError(f"--seconds {seconds}: must be positive (and at most a day)")
     path = Path(out)
     if gif and path.suffix.lower() != ".gif":
         path = path.with_suffix(".gif")
     video_format(path)
     follow_id = parse_follow(follow)
     settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
-    t0 = time.perf_counter()
     env = make_env(seed, seconds, weights)
     try:
         fps = float(env.config["policy_frequency"])
         n = max(int(round(float(seconds) * fps)), 1)
-        horizon = int(round(LOOKAHEAD_SECONDS * fps))
         check_follow(frame_from_env(env), follow_id)
         renderer = FrameRenderer(env.road, settings, rogue_color=_rogue_color(env))
-        writer = VideoWriter(path, settings.width, settings.height, fps=fps, pixel_format=renderer.pixel_format)
-        with writer:
-            if live:
-                drawn = _render_live(env, writer, renderer, follow_id, n, horizon, progress)
-                sim_s = 0.0  # interleaved with drawing: all of it counts as drawing time
-            else:
-                recording = record_episode(env, n + horizon, progress)
-                t1 = time.perf_counter()
-                drawn = draw_recording(recording, writer, renderer, follow_id, n, progress)
-                sim_s = t1 - t0
-        draw_s = time.perf_counter() - t0 - sim_s
+        with VideoWriter(path, settings.width, settings.height, fps=fps, pixel_format=renderer.pixel_format) as writer:
+            drawn, sim_s, draw_s = render_stream(env, writer, renderer, n, follow_id, future=not live,
+                                                 progress=progress)
+            t_close = time.perf_counter()
+        draw_s += time.perf_counter() - t_close  # the encoder finishing the queued frames
         op = env.online_predictor
         accuracy, table = op.accuracy(), op.accuracy_table()
         simulated = float(env.time)
@@ -776,25 +797,55 @@ def render_video(
                         sim_s, draw_s, simulated, accuracy, table)
 
 
-def _render_live(
-    env: object, writer: object, renderer: FrameRenderer, follow: int, n: int, horizon: int, progress: bool
-) -> int:
-    """Simulate and draw step by step; the red track is each rogue vehicle's actual past."""
+def render_stream(
+    env: object, writer: object, renderer: FrameRenderer, frames: int, follow: int = 0, future: bool = True,
+    progress: bool = False,
+) -> tuple[int, float, float]:
+    """Step a reset env and draw `frames` frames into `writer` (its `write` takes frame bytes).
+
+    future: the simulation runs the look-ahead horizon ahead of the drawing and each frame shows
+    the actual future; otherwise each step is drawn at once with the actual past. Returns (frames
+    drawn, seconds simulating, seconds drawing and handing frames to the writer).
+    """
+    import time
+    from collections import deque
+
     base = env.unwrapped  # type: ignore[attr-defined]
+    fps = float(base.config["policy_frequency"])
+    horizon = int(round(LOOKAHEAD_SECONDS * fps))
+    lag = horizon if future else 0
+    label = "actual next 5 s" if future else "actual past 5 s"
     camera = Camera(follow)
-    tracks = TrackStore(n)
+    tracks = TrackStore(horizon + 1)
+    pending: deque[FrameState] = deque()
     action = _idle_action(base)
+    sim_s = draw_s = 0.0
     drawn = 0
-    for k in _progress(range(n), progress, "rendering"):
+
+    def draw_oldest() -> None:
+        nonlocal drawn, draw_s
+        t = time.perf_counter()
+        frame = pending.popleft()
+        actual = actual_tracks(tracks, frame, drawn, horizon, future=future)
+        writer.write(renderer.draw(frame, camera.centre(frame), actual, label))  # type: ignore[attr-defined]
+        drawn += 1
+        draw_s += time.perf_counter() - t
+
+    for k in _progress(range(frames + lag), progress, "rendering"):
+        t = time.perf_counter()
         _, _, terminated, truncated, info = base.step(action)
         frame = frame_from_env(base, info)
         tracks.add_frame(k, frame)
-        actual = actual_tracks(tracks, frame, k, horizon, future=False)
-        writer.write(renderer.draw(frame, camera.centre(frame), actual, "actual past 5 s"))  # type: ignore[attr-defined]
-        drawn += 1
+        sim_s += time.perf_counter() - t
+        if k < frames:
+            pending.append(frame)  # frames past the clip only serve as the last frames' future
+        if k >= lag and pending:
+            draw_oldest()
         if terminated or truncated:
             break
-    return drawn
+    while pending:  # the episode ended early: the last frames show what future there was
+        draw_oldest()
+    return drawn, sim_s, draw_s
 
 
 def run_demo(out: str | os.PathLike[str] = "videos/demo.mp4", progress: bool = False) -> RenderResult:

@@ -154,6 +154,30 @@ def test_track_store_future_and_past_stop_where_the_vehicle_is_absent():
     assert tracks.future(99, 0, 5).shape == (0, 2)
 
 
+def test_track_store_ring_keeps_only_the_window():
+    tracks = TrackStore(4)
+    for k in range(20):
+        ids = np.array([1, 2]) if k < 9 or k > 12 else np.array([1])  # id 2 misses frames 9..12
+        tracks.add(k, ids, np.column_stack([np.full(len(ids), float(k)), ids.astype(float)]))
+        if k >= 3:
+            assert tracks.future(1, k - 3, 3)[:, 0].tolist() == [k - 3, k - 2, k - 1, k]
+    assert tracks.past(1, 19, 100)[:, 0].tolist() == [19, 18, 17, 16]  # older frames are gone
+    assert tracks.future(1, 10, 3).shape == (0, 2)  # frame 10 left the window
+    assert tracks.future(2, 16, 3)[:, 0].tolist() == [16, 17, 18, 19]
+    tracks2 = TrackStore(4)
+    for k in range(15):
+        ids = np.array([1, 2]) if k < 9 or k > 12 else np.array([1])
+        tracks2.add(k, ids, np.column_stack([np.full(len(ids), float(k)), ids.astype(float)]))
+    assert tracks2.past(2, 14, 3)[:, 0].tolist() == [14, 13]  # stops at the frames it missed
+    # A vehicle that misses frames does not show positions the ring held from before.
+    gap = TrackStore(4)
+    for k in (0, 1, 2, 3, 6):
+        gap.add(k, np.array([7]), np.array([[float(k), 0.0]]))
+    assert gap.past(7, 6, 3)[:, 0].tolist() == [6]
+    with pytest.raises(ValueError):
+        gap.add(5, np.array([7]), np.array([[5.0, 0.0]]))
+
+
 @pytest.mark.parametrize("kwargs", [{"width": 8}, {"height": 99999}, {"scaling": 0.0}])
 def test_bad_settings_raise_roguesim_error(kwargs):
     with pytest.raises(RoguesimError):
