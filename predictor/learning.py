@@ -20,10 +20,14 @@ first difference (the paper's "initial values ... fed multiple times" so the mem
 
 Both implementations share one signature and work in place on the parameter arrays:
     fn(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, x, starts, lengths, order,
-       warmup, eta, eta_mem, sse) -> number of updates
+       warmup, eta, eta_mem, hidden_weight, sse) -> number of updates
 where x (N, 2) holds every track's normalised differences back to back, track k is
 x[starts[k] : starts[k] + lengths[k]], `order` lists the tracks to pass over in turn, and the
-per-axis sum of squared one-step errors is added into sse (2,).
+per-axis sum of squared one-step errors is added into sse (2,). `hidden_weight` (2,) scales each
+output's error where it is propagated into the hidden layer (e^h and the alpha^h gradient);
+(1, 1) is the paper's rule. With per-axis normalisation, weights proportional to each axis'
+squared scale make the shared hidden layer minimise the error in metres while each output
+neuron still learns at the pace of its own normalised units (an option; see predictor.train).
 """
 
 from __future__ import annotations
@@ -33,46 +37,58 @@ from typing import Callable
 import numpy as np
 
 
+def reference_update(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, state, inp, d,
+                     eta, eta_mem, hidden_weight=(1.0, 1.0)):
+    """One forward step from `state` on input `inp`; if target d is not None, one learning update.
+
+    `state` is the tuple (n_i, v_i, n_h, v_h, n_L, v_L) of previous outputs; the parameter arrays
+    are updated in place. Returns (new_state, output, e_L or None).
+    """
+    n_i, v_i, n_h, v_h, n_L, v_L = state
+    new_v_i = alpha_i * n_i + (1.0 - alpha_i) * v_i
+    new_v_h = alpha_h * n_h + (1.0 - alpha_h) * v_h
+    new_v_L = alpha_L * n_L + (1.0 - alpha_L) * v_L
+    th = np.tanh((inp @ W_i + new_v_i @ F_i) / a)
+    new_n_h = a * th
+    new_n_L = new_n_h @ W_h + new_v_h @ F_h + beta * new_v_L
+    e_L = None
+    if d is not None:
+        e_L = new_n_L - d
+        e_back = np.asarray(hidden_weight) * e_L
+        e_h = (1.0 - th * th) * (W_h @ e_back)  # g'(m) = 1 - tanh^2(m / a)
+        # Every gradient uses the parameters as they were before this sample.
+        d_alpha_h = (F_h @ e_back) * (n_h - v_h)
+        d_alpha_i = (F_i @ e_h) * (n_i - v_i)
+        d_alpha_L = beta * e_L * (n_L - v_L)
+        d_beta = e_L * new_v_L
+        W_h -= eta * np.outer(new_n_h, e_L)
+        F_h -= eta * np.outer(new_v_h, e_L)
+        W_i -= eta * np.outer(inp, e_h)
+        F_i -= eta * np.outer(new_v_i, e_h)
+        alpha_h[:] = np.clip(alpha_h - eta_mem * d_alpha_h, 0.0, 1.0)
+        alpha_i[:] = np.clip(alpha_i - eta_mem * d_alpha_i, 0.0, 1.0)
+        alpha_L[:] = np.clip(alpha_L - eta_mem * d_alpha_L, 0.0, 1.0)
+        beta[:] = np.clip(beta - eta_mem * d_beta, 0.0, 1.0)
+    return (np.array(inp, dtype=np.float64), new_v_i, new_n_h, new_v_h, new_n_L, new_v_L), \
+        new_n_L, e_L
+
+
 def train_reference(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, x, starts, lengths,
-                    order, warmup, eta, eta_mem, sse) -> int:
+                    order, warmup, eta, eta_mem, hidden_weight, sse) -> int:
     """The learning rule in plain NumPy, one vectorised update per sample (slow; the reference)."""
     H = W_i.shape[1]
+    weights = (W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a)
     updates = 0
     for k in order:
         u = x[starts[k]: starts[k] + lengths[k]]
-        n_i, v_i = np.zeros(2), np.zeros(2)
-        n_h, v_h = np.zeros(H), np.zeros(H)
-        n_L, v_L = np.zeros(2), np.zeros(2)
-        presented = [u[0]] * warmup  # forward-only warm-up, then the teacher-forced pass
-        for t in range(len(presented) + len(u) - 1):
-            inp = presented[t] if t < warmup else u[t - warmup]
-            new_v_i = alpha_i * n_i + (1.0 - alpha_i) * v_i
-            new_v_h = alpha_h * n_h + (1.0 - alpha_h) * v_h
-            new_v_L = alpha_L * n_L + (1.0 - alpha_L) * v_L
-            th = np.tanh((inp @ W_i + new_v_i @ F_i) / a)
-            new_n_h = a * th
-            new_n_L = new_n_h @ W_h + new_v_h @ F_h + beta * new_v_L
-            if t >= warmup:
-                d = u[t - warmup + 1]
-                e_L = new_n_L - d
-                sse += e_L * e_L
-                e_h = (1.0 - th * th) * (W_h @ e_L)
-                d_alpha_h = (F_h @ e_L) * (n_h - v_h)
-                d_alpha_i = (F_i @ e_h) * (n_i - v_i)
-                d_alpha_L = beta * e_L * (n_L - v_L)
-                d_beta = e_L * new_v_L
-                W_h -= eta * np.outer(new_n_h, e_L)
-                F_h -= eta * np.outer(new_v_h, e_L)
-                W_i -= eta * np.outer(inp, e_h)
-                F_i -= eta * np.outer(new_v_i, e_h)
-                alpha_h[:] = np.clip(alpha_h - eta_mem * d_alpha_h, 0.0, 1.0)
-                alpha_i[:] = np.clip(alpha_i - eta_mem * d_alpha_i, 0.0, 1.0)
-                alpha_L[:] = np.clip(alpha_L - eta_mem * d_alpha_L, 0.0, 1.0)
-                beta[:] = np.clip(beta - eta_mem * d_beta, 0.0, 1.0)
-                updates += 1
-            n_i, v_i = inp.copy(), new_v_i
-            n_h, v_h = new_n_h, new_v_h
-            n_L, v_L = new_n_L, new_v_L
+        state = (np.zeros(2), np.zeros(2), np.zeros(H), np.zeros(H), np.zeros(2), np.zeros(2))
+        for _ in range(warmup):  # forward-only presentations of the first difference
+            state, _, _ = reference_update(*weights, state, u[0], None, eta, eta_mem)
+        for t in range(len(u) - 1):  # teacher forcing: input u_t, target u_{t+1}
+            state, _, e_L = reference_update(*weights, state, u[t], u[t + 1], eta, eta_mem,
+                                             hidden_weight)
+            sse += e_L * e_L
+            updates += 1
     return updates
 
 
@@ -104,7 +120,7 @@ def _kernel_source(H: int) -> str:
         lines.extend("    " * depth + st for st in statements)
 
     emit(0, "def kernel(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, x, starts, "
-            "lengths, order, warmup, eta, eta_mem, sse):")
+            "lengths, order, warmup, eta, eta_mem, hidden_weight, sse):")
     # Parameters into locals.
     for p in P:
         for j in J:
@@ -112,7 +128,8 @@ def _kernel_source(H: int) -> str:
                  f"wh{j}_{p} = W_h[{j}, {p}]", f"fh{j}_{p} = F_h[{j}, {p}]")
         emit(1, f"ai{p} = alpha_i[{p}]", f"aL{p} = alpha_L[{p}]", f"b{p} = beta[{p}]")
     emit(1, *(f"ah{j} = alpha_h[{j}]" for j in J))
-    emit(1, "inv_a = 1.0 / a", "sse0 = 0.0", "sse1 = 0.0", "updates = 0")
+    emit(1, "inv_a = 1.0 / a", "hw0 = hidden_weight[0]", "hw1 = hidden_weight[1]",
+         "sse0 = 0.0", "sse1 = 0.0", "updates = 0")
     emit(1, "for visit in range(order.shape[0]):")
     emit(2, "k = order[visit]", "s0 = starts[k]", "length = lengths[k]")
     # Fresh memories at the start of each pass over a track.
@@ -138,10 +155,10 @@ def _kernel_source(H: int) -> str:
     # Learning update (skipped during the warm-up presentations).
     emit(3, "if t >= warmup:")
     emit(4, "drow = s0 + t - warmup + 1", "eL0 = nnL0 - x[drow, 0]", "eL1 = nnL1 - x[drow, 1]",
-         "sse0 += eL0 * eL0", "sse1 += eL1 * eL1")
+         "sse0 += eL0 * eL0", "sse1 += eL1 * eL1", "eb0 = hw0 * eL0", "eb1 = hw1 * eL1")
     for j in J:
-        emit(4, f"eh{j} = (1.0 - th{j} * th{j}) * (wh{j}_0 * eL0 + wh{j}_1 * eL1)",
-             f"dah{j} = (fh{j}_0 * eL0 + fh{j}_1 * eL1) * (nh{j} - vh{j})")
+        emit(4, f"eh{j} = (1.0 - th{j} * th{j}) * (wh{j}_0 * eb0 + wh{j}_1 * eb1)",
+             f"dah{j} = (fh{j}_0 * eb0 + fh{j}_1 * eb1) * (nh{j} - vh{j})")
     for p in P:
         fe_sum = " + ".join(f"fi{p}_{j} * eh{j}" for j in J)
         emit(4, f"dai{p} = ({fe_sum}) * (ni{p} - vi{p})",

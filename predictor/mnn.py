@@ -74,9 +74,8 @@ class MNNParams:
             arr = getattr(self, name)
             bad = arr[(arr < 0.0) | (arr > 1.0)]
             if bad.size:
-                raise PredictorError(
-                    f"parameter {name}: value {bad[0]!r} outside [0, 1] (stability condition)"
-                )
+                raise PredictorError(f"parameter {name}: value {float(bad[0])!r} outside [0, 1] "
+                                     f"(stability condition)")
         for name in ("a", "dt"):
             value = float(getattr(self, name))
             if not np.isfinite(value) or value <= 0.0:

@@ -24,6 +24,7 @@ from predictor.tracks import Track
 
 SCHEDULES = ("paper", "interleaved")
 NORMALISATIONS = ("off", "common", "axis")
+HIDDEN_ERRORS = ("normalised", "metric")
 
 # One kernel call handles about this many updates, so the progress bar refreshes a few times a
 # second while the Python overhead stays negligible.
@@ -42,6 +43,7 @@ class TrainSettings:
     normalise: str = "common"  # "off" (paper), "common" (one RMS scale), "axis" (per-axis RMS)
     activation_range: float | None = None  # a in normalised units; None -> factor * max |u|
     activation_factor: float = 2.0  # a = factor * largest |normalised difference| in training
+    hidden_error: str = "normalised"  # or "metric": weight errors into the hidden layer by scale^2
     warmup: int = 10  # forward-only presentations of a track's first difference
     init_scale: float = 0.1  # initial weights ~ U(-init_scale, init_scale); memories start at 0
     seed: int = 0
@@ -59,6 +61,8 @@ class TrainSettings:
              or (math.isfinite(self.activation_range) and self.activation_range > 0), "> 0"),
             ("activation_factor", math.isfinite(self.activation_factor)
              and self.activation_factor > 0, "> 0"),
+            ("hidden_error", self.hidden_error in HIDDEN_ERRORS,
+             f"one of {', '.join(HIDDEN_ERRORS)}"),
             ("warmup", self.warmup >= 0 and int(self.warmup) == self.warmup, ">= 0 (an integer)"),
             ("init_scale", math.isfinite(self.init_scale) and self.init_scale > 0, "> 0"),
             ("backend", self.backend in ("numba", "numpy"), "'numba' or 'numpy'"),
@@ -140,6 +144,15 @@ def visit_chunks(n_tracks: int, lengths: np.ndarray, epochs: int, schedule: str,
         done += reps
 
 
+def hidden_error_weights(scale: np.ndarray, mode: str) -> np.ndarray:
+    """Per-output weights of the error propagated into the hidden layer (1, 1 = the paper)."""
+    if mode == "normalised":
+        return np.ones(2)
+    # "metric": an error of one normalised unit on axis j is scale_j metres; weighting by
+    # scale_j^2 (largest = 1) makes the hidden layer descend the squared error in metres.
+    return (scale / np.max(scale)) ** 2
+
+
 def activation_range(data: TrainingData, settings: TrainSettings) -> float:
     """The hidden activation range a (normalised units) for these data and settings."""
     if settings.activation_range is not None:
@@ -167,6 +180,7 @@ def train_mnn(tracks: Sequence[Track], settings: TrainSettings | None = None, *,
     fn = kernel(settings.backend, settings.hidden)
     per_epoch = int(np.sum(data.lengths - 1))
     total = per_epoch * settings.epochs
+    hidden_weight = hidden_error_weights(data.scale, settings.hidden_error)
     bar = _progress_bar(total, progress)
     sse = np.zeros(2)
     done, started = 0, time.perf_counter()
@@ -176,7 +190,8 @@ def train_mnn(tracks: Sequence[Track], settings: TrainSettings | None = None, *,
                                   settings.schedule, settings.seed):
             chunk_sse = np.zeros(2)
             n = fn(*arrays, params.a, data.x, data.starts, data.lengths, order,
-                   int(settings.warmup), float(settings.eta), float(settings.eta_mem), chunk_sse)
+                   int(settings.warmup), float(settings.eta), float(settings.eta_mem),
+                   hidden_weight, chunk_sse)
             if not all(np.all(np.isfinite(arr)) for arr in arrays):
                 raise PredictorError(
                     f"training diverged after {done + n} updates (non-finite weights); "

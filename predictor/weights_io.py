@@ -137,12 +137,12 @@ def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
         bad = np.flatnonzero(~np.isfinite(arr))
         if bad.size:
             raise PredictorError(f"{where}: array {name!r} has a non-finite value "
-                                 f"{arr.flat[bad[0]]!r} at flat index {bad[0]}")
+                                 f"{float(arr.flat[bad[0]])!r} at flat index {bad[0]}")
         arrays[name] = arr
     for name in ("alpha_i", "alpha_h", "alpha_L", "beta"):
         bad = np.flatnonzero((arrays[name] < 0.0) | (arrays[name] > 1.0))
         if bad.size:
-            raise PredictorError(f"{where}: {name}[{bad[0]}] = {arrays[name][bad[0]]!r} is "
+            raise PredictorError(f"{where}: {name}[{bad[0]}] = {float(arrays[name][bad[0]])!r} is "
                                  f"outside [0, 1] (the network's stability condition)")
     if np.any(arrays["norm_scale"] <= 0.0):
         raise PredictorError(f"{where}: norm_scale {arrays['norm_scale'].tolist()} must be > 0")

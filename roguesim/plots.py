@@ -1,0 +1,76 @@
+"""Evaluation figures (matplotlib, Agg): RMSE against horizon, and sample windows."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from roguesim.errors import RoguesimError
+
+# A stable colour per predictor so figures compare across runs.
+_COLOURS = {"mnn": "tab:red", "cv": "tab:blue", "cv_mean1s": "tab:cyan", "ca": "tab:purple",
+            "kalman_cv": "tab:green", "kalman_ca": "tab:olive"}
+
+
+def _per_step_rmse(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    return np.sqrt(np.mean(np.sum((pred - truth) ** 2, axis=2), axis=0))
+
+
+def check_plot_path(path: str | Path) -> Path:
+    """The figure's path if it names a .png in an existing directory."""
+    path = Path(path)
+    if path.suffix.lower() != ".png":
+        raise RoguesimError(f"--plot {path}: expected a .png file name")
+    if not path.parent.is_dir():
+        raise RoguesimError(f"--plot {path}: directory {path.parent} does not exist")
+    return path
+
+
+def plot_evaluation(evaluation, path: str | Path, samples: int = 6, seed: int = 0) -> Path:
+    """Write a PNG: RMSE vs horizon for every predictor, and `samples` windows drawn at random."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = check_plot_path(path)
+    windows, dt = evaluation.windows, evaluation.dt
+    steps = windows.future.shape[1]
+    t = dt * np.arange(1, steps + 1)
+    cols = 3
+    rows = 1 + int(np.ceil(samples / cols))
+    fig = plt.figure(figsize=(12, 3.2 * rows), layout="constrained")
+    grid = fig.add_gridspec(rows, cols)
+    ax = fig.add_subplot(grid[0, :])
+    for name, pred in evaluation.predictions.items():
+        ax.plot(t, _per_step_rmse(pred, windows.future), label=name,
+                color=_COLOURS.get(name), lw=2.5 if name == "mnn" else 1.4)
+    ax.set_xlabel("horizon (s)")
+    ax.set_ylabel("RMSE (m)")
+    ax.set_title(f"RMSE vs horizon: {len(windows)} windows, {len(windows.vehicles)} vehicles")
+    ax.grid(alpha=0.3)
+    ax.legend(ncol=3, fontsize=8)
+    rng = np.random.default_rng(seed)
+    picks = rng.choice(len(windows), size=min(samples, len(windows)), replace=False)
+    for k, i in enumerate(picks):
+        sub = fig.add_subplot(grid[1 + k // cols, k % cols])
+        origin = windows.history[i, -1]
+        hist = windows.history[i] - origin
+        truth = windows.future[i] - origin
+        sub.plot(hist[:, 0], hist[:, 1], "k.-", ms=3, lw=1, label="history")
+        sub.plot(truth[:, 0], truth[:, 1], "g.-", ms=3, lw=1, label="truth")
+        for name in ("mnn", "cv"):
+            if name in evaluation.predictions:
+                pred = evaluation.predictions[name][i] - origin
+                sub.plot(pred[:, 0], pred[:, 1], "-", color=_COLOURS[name], lw=1.5, label=name)
+        sub.set_title(windows.tracks[windows.track_index[i]].key, fontsize=7)
+        sub.set_xlabel("x along road (m)", fontsize=7)
+        sub.set_ylabel("y across (m)", fontsize=7)
+        sub.tick_params(labelsize=7)
+        sub.grid(alpha=0.3)
+        if k == 0:
+            sub.legend(fontsize=6)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

@@ -1,0 +1,86 @@
+"""The evaluation protocol: split provenance, held-out selection, leakage and rate refusals."""
+
+import numpy as np
+import pytest
+
+from predictor import PredictorError, Track
+from predictor.protocol import (check_leakage, evaluate, select_evaluation_tracks,
+                                train_with_split)
+from predictor.train import TrainSettings
+
+
+def tracks(n=10, length=90, dt=0.1, seed=0):
+    rng = np.random.default_rng(seed)
+    out = []
+    for i in range(n):
+        u = np.column_stack([rng.uniform(1.0, 2.0) + 0.02 * rng.normal(size=length),
+                             0.01 * rng.normal(size=length)])
+        out.append(Track(f"f.csv:veh={i}:part=0", np.cumsum(u, axis=0), dt,
+                         meta={"vehicle": f"f.csv:veh={i}"}))
+    return out
+
+
+@pytest.fixture(scope="module")
+def trained():
+    data = tracks()
+    params = train_with_split(data, TrainSettings(epochs=5), test_fraction=0.3, seed=4,
+                              sources=[{"name": "f.csv"}], progress=False)
+    return data, params
+
+
+def test_provenance_records_the_split(trained):
+    data, params = trained
+    prov = params.provenance
+    assert prov["split"] == {"unit": "vehicle", "test_fraction": 0.3, "seed": 4,
+                             "n_train_vehicles": 7, "n_test_vehicles": 3}
+    assert not set(prov["train_vehicles"]) & set(prov["test_vehicles"])
+    assert len(prov["train_keys"]) == 7 and prov["sources"] == [{"name": "f.csv"}]
+
+
+def test_same_data_comes_back_as_its_held_out_vehicles(trained):
+    data, params = trained
+    chosen, how = select_evaluation_tracks(params, data)
+    assert sorted(t.vehicle for t in chosen) == params.provenance["test_vehicles"]
+    assert "held-out vehicles" in how
+    result = evaluate(params, chosen, subset=how)
+    out = result.to_json()
+    assert out["windows"] == 3 * (90 - 80 + 1) and out["dt"] == pytest.approx(0.1)
+    assert set(out["predictors"]) == {"mnn", "cv", "cv_mean1s", "ca", "kalman_cv", "kalman_ca"}
+    for scores in out["predictors"].values():
+        assert len(scores["rmse"]) == len(scores["rmse_paper"]) == 5
+        assert scores["ade"] > 0 and scores["fde"] > 0
+    assert "RMSE (m), field convention" in result.table()
+
+
+def test_other_data_is_evaluated_whole(trained):
+    _, params = trained
+    other = [Track(f"g.csv:veh={i}", t.positions, 0.1, meta={"vehicle": f"g.csv:veh={i}"})
+             for i, t in enumerate(tracks(seed=9))]
+    chosen, how = select_evaluation_tracks(params, other)
+    assert len(chosen) == 10 and how == "every track"
+
+
+def test_leakage_is_refused_unless_allowed(trained):
+    data, params = trained
+    with pytest.raises(PredictorError, match=r"leakage: 7 of the 10 evaluation vehicles trained "
+                                             r"these weights .*--allow-overlap"):
+        evaluate(params, data)
+    chosen, _ = select_evaluation_tracks(params, data, test_fraction=1.0)
+    assert len(chosen) == 10
+    assert len(check_leakage(params, data, allow_overlap=True)) == 7
+    assert evaluate(params, data, allow_overlap=True).overlap_vehicles == 7
+    # A different split of the same data overlaps too.
+    other_split, _ = select_evaluation_tracks(params, data, test_fraction=0.3, seed=5)
+    assert {t.vehicle for t in other_split} & set(params.provenance["train_vehicles"])
+    with pytest.raises(PredictorError, match="leakage"):
+        evaluate(params, other_split)
+
+
+def test_rate_mismatch_is_refused(trained):
+    _, params = trained
+    fast = tracks(dt=0.05, length=170, seed=3)
+    fast = [Track(f"h:{i}", t.positions, 0.05, meta={"vehicle": f"h:{i}"}) for i, t in enumerate(fast)]
+    with pytest.raises(PredictorError, match="trained at dt 0.1 s, the data have dt 0.05 s"):
+        evaluate(params, fast)
+    with pytest.raises(PredictorError, match="no tracks"):
+        evaluate(params, [])

@@ -1,0 +1,114 @@
+"""Weights files: round trip, packaged short names, and every refusal message."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from predictor import MNNParams, PredictorError, load_weights, save_weights
+from predictor import weights_io
+from predictor.weights_io import FORMAT_VERSION
+
+
+def params() -> MNNParams:
+    p = MNNParams.initial(4, a=2.5, seed=3, norm_scale=(1.2, 1.2), dt=0.1,
+                          settings={"eta": 1e-4, "warmup": 7},
+                          provenance={"train_vehicles": ["f.csv:veh=1"], "split": {"seed": 2}})
+    return p.replace(alpha_h=np.array([0.0, 0.25, 0.5, 1.0]), beta=np.array([0.1, 0.9]))
+
+
+def test_round_trip_keeps_everything(tmp_path):
+    path = tmp_path / "w.npz"
+    original = params()
+    save_weights(original, path)
+    loaded = load_weights(path)
+    for name in ("W_i", "F_i", "W_h", "F_h", "alpha_i", "alpha_h", "alpha_L", "beta",
+                 "norm_scale"):
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(original, name))
+    assert (loaded.a, loaded.dt, loaded.hidden_size, loaded.warmup) == (2.5, 0.1, 4, 7)
+    assert loaded.settings == original.settings
+    assert loaded.provenance == original.provenance
+    assert load_weights(str(path)).hidden_size == 4
+
+
+def test_save_is_atomic_and_replaces(tmp_path):
+    path = tmp_path / "w.npz"
+    save_weights(params(), path)
+    save_weights(params().replace(a=9.0), path)
+    assert load_weights(path).a == 9.0
+    assert sorted(os.listdir(tmp_path)) == ["w.npz"]  # no temporary file left behind
+
+
+def test_packaged_short_names(tmp_path, monkeypatch):
+    monkeypatch.setattr(weights_io, "WEIGHTS_DIR", tmp_path)
+    with pytest.raises(PredictorError, match=r"no packaged weights named 'synthetic'.*available: none"):
+        load_weights(None)
+    save_weights(params(), tmp_path / "synthetic.npz")
+    save_weights(params().replace(a=3.0), tmp_path / "ngsim.npz")
+    assert load_weights(None).a == 2.5
+    assert load_weights("ngsim").a == 3.0
+    with pytest.raises(PredictorError, match=r"no packaged weights named 'nope'.*ngsim, synthetic"):
+        load_weights("nope")
+
+
+def test_shipped_ngsim_weights_load():
+    p = load_weights("ngsim")
+    assert p.dt == pytest.approx(0.1)
+    assert p.provenance["split"]["unit"] == "vehicle"
+
+
+def write_entries(path, **changes):
+    """A valid weights file with some entries replaced (None deletes an entry)."""
+    save_weights(params(), path)
+    with np.load(path) as npz:
+        entries = {k: npz[k] for k in npz.files}
+    for key, value in changes.items():
+        if value is None:
+            entries.pop(key)
+        else:
+            entries[key] = np.asarray(value)
+    with open(path, "wb") as fh:
+        np.savez(fh, **entries)
+    return path
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"format": "something-else"}, "not a roguesim MNN weights file"),
+    ({"format": None}, "not a roguesim MNN weights file"),
+    ({"format_version": FORMAT_VERSION + 1}, f"format version {FORMAT_VERSION + 1} is not supported"),
+    ({"W_h": None}, "missing array 'W_h'"),
+    ({"F_i": np.zeros((2, 5))}, r"array 'F_i' has shape \(2, 5\), expected \(2, 4\)"),
+    ({"hidden_size": 0}, "hidden_size 0"),
+    ({"W_i": np.full((2, 4), np.inf)}, "array 'W_i' has a non-finite value inf"),
+    ({"alpha_h": np.array([0.0, 0.5, 1.5, 0.0])}, r"alpha_h\[2\] = 1.5 is outside \[0, 1\]"),
+    ({"beta": np.array([-0.5, 0.0])}, r"beta\[0\] = -0.5 is outside \[0, 1\]"),
+    ({"a": 0.0}, "a = 0.0, expected a positive number"),
+    ({"dt": np.nan}, "dt = nan"),
+    ({"norm_scale": np.array([1.0, -1.0])}, "norm_scale"),
+    ({"meta": "{not json"}, "entry 'meta' is not valid JSON"),
+    ({"meta": json.dumps({"settings": []})}, "must hold 'settings' and 'provenance'"),
+    ({"dt": None}, "missing entry 'dt'"),
+    ({"W_i": np.array([["a"] * 4] * 2)}, "dtype"),
+])
+def test_load_refuses_bad_files(tmp_path, changes, message):
+    path = write_entries(tmp_path / "bad.npz", **changes)
+    with pytest.raises(PredictorError, match=message) as info:
+        load_weights(path)
+    assert str(path) in str(info.value)
+
+
+def test_load_refuses_missing_and_unreadable_files(tmp_path):
+    with pytest.raises(PredictorError, match="does not exist"):
+        load_weights(tmp_path / "absent.npz")
+    junk = tmp_path / "junk.npz"
+    junk.write_text("not a zip")
+    with pytest.raises(PredictorError, match="not a readable .npz file"):
+        load_weights(junk)
+
+
+def test_save_refuses_non_json_provenance_and_missing_directory(tmp_path):
+    with pytest.raises(PredictorError, match="not plain JSON"):
+        save_weights(params().replace(provenance={"x": object()}), tmp_path / "w.npz")
+    with pytest.raises(PredictorError, match="does not exist"):
+        save_weights(params(), tmp_path / "no" / "w.npz")
