@@ -1,24 +1,39 @@
 """envs: the rogue-traffic highway-env scenario, online MNN prediction and the gymnasium wrapper.
 
-Importing it registers `rogue-highway-v0` with gymnasium.
+Importing it registers `rogue-highway-v0` (and `rogue-highway-predictions-v0`, the same env wrapped
+in `RoguePredictionObservation`) with gymnasium.
 """
 
 from gymnasium.envs.registration import register, registry
 
 from envs.errors import ConfigError
+from envs.online import OnlinePredictor, Predictions
 from envs.rogue_highway import RogueHighwayEnv
 from envs.snapshot import TrafficSnapshot, traffic_snapshot
+from envs.wrappers import PREDICTIONS_ENV_ID, RoguePredictionObservation, to_ego_frame
 
 ENV_ID = "rogue-highway-v0"
 
 
 def _register() -> None:
     """Register the scenario with gymnasium once (as highway-env does for its own envs)."""
-    if ENV_ID in registry:
-        return
-    register(id=ENV_ID, entry_point="envs.rogue_highway:RogueHighwayEnv")
+    if ENV_ID not in registry:
+        register(id=ENV_ID, entry_point="envs.rogue_highway:RogueHighwayEnv")
+    if PREDICTIONS_ENV_ID not in registry:
+        register(id=PREDICTIONS_ENV_ID, entry_point="envs.wrappers:make_predictions_env")
 
 
 _register()
 
-__all__ = ["ENV_ID", "ConfigError", "RogueHighwayEnv", "TrafficSnapshot", "traffic_snapshot"]
+__all__ = [
+    "ENV_ID",
+    "PREDICTIONS_ENV_ID",
+    "ConfigError",
+    "OnlinePredictor",
+    "Predictions",
+    "RogueHighwayEnv",
+    "RoguePredictionObservation",
+    "TrafficSnapshot",
+    "to_ego_frame",
+    "traffic_snapshot",
+]

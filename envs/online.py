@@ -25,14 +25,19 @@ Any other ratio is refused (ConfigError naming both rates).
 Vehicles are tracked by `vehicle_id`: a new id gets a fresh state (warmed up with its first
 difference, `params.warmup` presentations, as in training), an id that leaves the road frees its
 slot, and a recycled vehicle has a new id, so states never mix. A vehicle is *ready* once it has
-`history` seconds of observations (3 s: 60 differences at 20 Hz); before that it is tracked and
-its state runs, but it has no look-ahead (NaN rows, `ready` False).
+`history` seconds of observations, counted as predictor.windows counts a window's history (3 s =
+60 positions at 20 Hz, 30 at 10 Hz): at that moment its look-ahead equals the weights' own
+offline forecast (`mnn_forecast`) from those positions, see tests/test_online.py. Before that it is tracked and
+its state runs, but it has no look-ahead: `ready` is False and its rows of `positions` hold its
+current position at every offset (a placeholder that stays inside the scene; always use `ready`).
+No NaN is ever reported, so infos compare equal under gymnasium's determinism checks.
 
 Live accuracy: every ready vehicle's look-ahead at 1..5 s (and a constant-velocity prediction on
 the same vehicle, from the last observed difference) waits in a ring buffer until its horizon has
 passed, then is compared with where the vehicle really is. Running RMSE (field convention:
 sqrt of the mean squared displacement error over all predictions that matured) per horizon since
-the last reset. Predictions of a vehicle that leaves the road before its horizon are dropped.
+the last reset; None in `accuracy()` until a prediction at that horizon has matured. Predictions
+of a vehicle that leaves the road before its horizon are dropped.
 
 Memory is bounded: per-slot ring buffers of fixed length (no list grows with time); the number of
 slots grows only with the largest number of rogue vehicles on the road at once.
@@ -229,7 +234,7 @@ class Predictions:
     ids: np.ndarray  # (n,) int64 vehicle ids
     ready: np.ndarray  # (n,) bool: has `history` seconds of observations
     observed: np.ndarray  # (n, 2) current world positions [m]
-    positions: np.ndarray  # (n, N, 2) predicted world positions at offsets; NaN rows where not ready
+    positions: np.ndarray  # (n, N, 2) predicted world positions at offsets; not ready: the current one
     offsets: np.ndarray  # (N,) seconds ahead of `time` of each predicted point
 
     def as_dict(self) -> dict:
@@ -281,9 +286,9 @@ class OnlinePredictor:
         self.phases, self.substeps = _rate_plan(params.dt, self.obs_dt)
         self.n_out = _whole_steps(self.horizon, self.obs_dt, "prediction.horizon")
         self.n_history = _whole_steps(self.history, self.obs_dt, "prediction.history")
-        if self.n_history < self.phases:
-            raise ConfigError(f"config key 'prediction.history' = {self.history:g}: shorter than one step "
-                              f"of the weights ({params.dt:g} s)")
+        if self.n_history < self.phases + 1:
+            raise ConfigError(f"config key 'prediction.history' = {self.history:g}: shorter than two samples "
+                              f"at the weights' rate ({params.dt:g} s)")
         self.offsets = np.arange(1, self.n_out + 1) * self.obs_dt
         self.offsets.setflags(write=False)
         k, s = self.phases, self.substeps
@@ -341,6 +346,8 @@ class OnlinePredictor:
         self._age[:] = 0
         self._free = list(range(self._capacity))
         self._slots: dict[int, int] = {}
+        self._last_ids: np.ndarray | None = None
+        self._last_rows = np.zeros(0, dtype=np.int64)
         self._step = -1
         J = len(self.horizons_s)
         self._sse_mnn = np.zeros(J)
@@ -366,37 +373,46 @@ class OnlinePredictor:
         """One observation of the tracked vehicles: ids (n,), world positions (n, 2) at `time`."""
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
         positions = np.asarray(positions, dtype=np.float64).reshape(len(ids), 2)
-        if len(np.unique(ids)) != len(ids):
-            raise ConfigError(f"online predictor: duplicate vehicle ids in one observation {ids.tolist()}")
-        self._step += 1
         rows = self._assign_slots(ids)
+        self._step += 1
         age = self._age[rows]  # observations already seen of each vehicle (0: first sight)
         k, hist = self.phases, self.phases + 1
         self._pos_hist[rows, age % hist] = positions
         self._feed(rows, age, positions)
-        ready = age >= self.n_history
-        out = np.full((len(ids), self.n_out, 2), np.nan)
-        if ready.any():
-            r_rows = rows[ready]
-            phase = age[ready] % k
-            state = MNNState(self._state[r_rows, phase])
-            grid = rollout_positions(self.params, state, positions[ready], self._roll_steps, self.backend)
-            out[ready] = self._to_observation_grid(grid)
+        ready = age >= self.n_history - 1  # n_history positions seen, this one included
+        n_ready = int(np.count_nonzero(ready))
+        # Once every vehicle is ready (the usual case) a slice selects them all without copies.
+        sel = slice(None) if n_ready == len(ids) else ready
+        if n_ready:
+            state = MNNState(self._state[rows[sel], age[sel] % k])
+            grid = rollout_positions(self.params, state, positions[sel], self._roll_steps, self.backend)
+            look = self._to_observation_grid(grid)
+        if n_ready == len(ids):
+            out = look if n_ready else np.zeros((0, self.n_out, 2))
+        else:
+            out = np.repeat(positions[:, None, :], self.n_out, axis=1)  # not-ready placeholder
+            if n_ready:
+                out[ready] = look
         if self.accuracy_enabled:
             self._score(rows, positions)
-            if ready.any():
-                self._issue(rows[ready], age[ready], positions[ready], out[ready])
+            if n_ready:
+                self._issue(rows[sel], age[sel], positions[sel], look)
         self._age[rows] = age + 1
         self.current = Predictions(float(time), ids, ready, positions, out, self.offsets)
         return self.current
 
     def _assign_slots(self, ids: np.ndarray) -> np.ndarray:
         """Slot of each id; ids gone from the road free theirs, new ids take a fresh one."""
-        present = set(ids.tolist())
+        if self._last_ids is not None and np.array_equal(ids, self._last_ids):
+            return self._last_rows  # the same vehicles in the same order as last time
+        id_list = ids.tolist()
+        present = set(id_list)
+        if len(present) != len(id_list):
+            raise ConfigError(f"online predictor: duplicate vehicle ids in one observation {id_list}")
         for vid in [v for v in self._slots if v not in present]:
             self._release(self._slots.pop(vid))
         rows = np.empty(len(ids), dtype=np.int64)
-        for i, vid in enumerate(ids.tolist()):
+        for i, vid in enumerate(id_list):
             slot = self._slots.get(vid)
             if slot is None:
                 if not self._free:
@@ -405,6 +421,8 @@ class OnlinePredictor:
                 self._slots[vid] = slot
                 self._slot_id[slot] = vid
             rows[i] = slot
+        rows.setflags(write=False)
+        self._last_ids, self._last_rows = ids.copy(), rows
         return rows
 
     def _release(self, slot: int) -> None:
@@ -419,11 +437,14 @@ class OnlinePredictor:
         """Feed each vehicle's newest difference into its running state (one mnn_step per sub-step)."""
         k, s, hist = self.phases, self.substeps, self.phases + 1
         fed = age >= k
-        if not fed.any():
+        n_fed = int(np.count_nonzero(fed))
+        if not n_fed:
             return
-        f_rows, f_age = rows[fed], age[fed]
+        if n_fed < len(age):
+            rows, age, positions = rows[fed], age[fed], positions[fed]
+        f_rows, f_age = rows, age
         phase = f_age % k
-        u = positions[fed] - self._pos_hist[f_rows, (f_age - k) % hist]
+        u = positions - self._pos_hist[f_rows, (f_age - k) % hist]
         if s > 1:
             u = u / s
         state = MNNState(self._state[f_rows, phase])
@@ -473,17 +494,21 @@ class OnlinePredictor:
         self._count += np.bincount(j, minlength=J)
 
     def accuracy(self) -> dict:
-        """Running RMSE [m] per horizon since reset: MNN and constant velocity on the same predictions."""
-        with np.errstate(invalid="ignore", divide="ignore"):
-            mnn = np.sqrt(self._sse_mnn / self._count)
-            cv = np.sqrt(self._sse_cv / self._count)
-        return {"horizons": list(self.horizons_s), "mnn": mnn.tolist(), "cv": cv.tolist(),
+        """Running RMSE [m] per horizon since reset: MNN and constant velocity on the same predictions.
+
+        {"horizons": [s, ...], "mnn": [m or None, ...], "cv": [...], "count": [n, ...]}; None where no
+        prediction at that horizon has matured yet.
+        """
+        def rmse(sse: np.ndarray) -> list:
+            return [float(np.sqrt(e / c)) if c else None for e, c in zip(sse.tolist(), self._count.tolist())]
+
+        return {"horizons": list(self.horizons_s), "mnn": rmse(self._sse_mnn), "cv": rmse(self._sse_cv),
                 "count": self._count.tolist()}
 
     def rmse(self) -> dict[float, float]:
         """Running MNN RMSE by horizon in seconds (NaN before any prediction matured)."""
         acc = self.accuracy()
-        return dict(zip(acc["horizons"], acc["mnn"]))
+        return {h: (float("nan") if v is None else v) for h, v in zip(acc["horizons"], acc["mnn"])}
 
     def accuracy_table(self) -> str:
         """The running accuracy as a printable table."""
@@ -494,8 +519,8 @@ class OnlinePredictor:
         def row(label: str, values: list, fmt: Callable[[Any], str]) -> str:
             return f"{label:<22}" + "".join(f"{fmt(v):>{width}}" for v in values)
 
-        def metres(v: float) -> str:
-            return "--" if not math.isfinite(v) else f"{v:.3f}"
+        def metres(v: float | None) -> str:
+            return "--" if v is None else f"{v:.3f}"
 
         lines = [
             row("live RMSE [m]", heads, str),

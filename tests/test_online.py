@@ -1,0 +1,289 @@
+"""envs.online: the online MNN look-ahead (batched states, rates, readiness, ids, live accuracy)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import envs
+from envs.errors import ConfigError
+from envs.online import OnlinePredictor, prediction_settings, rollout_positions
+from predictor import MNNParams, load_weights, mnn_forecast, mnn_step, save_weights
+
+NGSIM_CSV = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
+
+
+def memory_params(dt: float = 0.05, seed: int = 3) -> MNNParams:
+    """A network with every memory in use (non-zero alphas and beta), warm-up 10, scale 1 m."""
+    base = MNNParams.initial(6, 4.0, seed=seed, init_scale=0.4, norm_scale=(1.5, 0.2), dt=dt,
+                             settings={"warmup": 10})
+    rng = np.random.default_rng(seed)
+    return base.replace(alpha_i=rng.uniform(0.05, 0.6, 2), alpha_h=rng.uniform(0.05, 0.6, 6),
+                        alpha_L=rng.uniform(0.05, 0.6, 2), beta=rng.uniform(0.0, 0.5, 2))
+
+
+def cv_params(dt: float = 0.05) -> MNNParams:
+    """A hand-made network whose prediction of the next difference is the last one (nearly linear tanh)."""
+    W = np.zeros((2, 6))
+    W[0, 0] = W[1, 1] = 1.0
+    return MNNParams(W_i=W, F_i=np.zeros((2, 6)), W_h=W.T.copy(), F_h=np.zeros((6, 2)),
+                     alpha_i=np.zeros(2), alpha_h=np.zeros(6), alpha_L=np.zeros(2), beta=np.zeros(2),
+                     a=1e6, norm_scale=np.ones(2), dt=dt, settings={"warmup": 10})
+
+
+def curved_path(n: int, dt: float, x0: float = 100.0, y0: float = 4.0, speed: float = 25.0) -> np.ndarray:
+    """(n, 2) positions of a vehicle weaving and changing speed (not something CV gets right)."""
+    t = np.arange(n) * dt
+    return np.stack([x0 + speed * t + 3.0 * np.sin(0.7 * t), y0 + 1.2 * np.sin(1.9 * t)], axis=1)
+
+
+def run(pred: OnlinePredictor, paths: dict[int, np.ndarray], dt: float, steps: int) -> list:
+    """Observe each vehicle id on its path (rows = steps; NaN rows = absent); return every Predictions."""
+    out = []
+    for i in range(steps):
+        ids = [vid for vid, p in paths.items() if i < len(p) and not np.isnan(p[i, 0])]
+        pos = np.array([paths[vid][i] for vid in ids]).reshape(len(ids), 2)
+        out.append(pred.observe(np.array(ids, dtype=np.int64), pos, i * dt))
+    return out
+
+
+def test_compiled_rollout_equals_predictor_rollout_and_leaves_state() -> None:
+    params = memory_params()
+    state = params.new_state(7)
+    rng = np.random.default_rng(0)
+    for _ in range(40):
+        mnn_step(params, state, rng.normal(size=(7, 2)) + [1.5, 0.0])
+    before = state.data.copy()
+    origin = rng.normal(size=(7, 2)) * 100
+    fast = rollout_positions(params, state, origin, 100, "numba")
+    ref = rollout_positions(params, state, origin, 100, "numpy")
+    assert fast.shape == (7, 101, 2)
+    np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(fast[:, 0], origin)
+    np.testing.assert_array_equal(state.data, before)
+
+
+@pytest.mark.parametrize("obs_dt, weights_dt", [(0.05, 0.05), (0.05, 0.1), (0.1, 0.1)])
+def test_first_lookahead_equals_the_offline_forecast(obs_dt: float, weights_dt: float) -> None:
+    """At readiness the running state has seen exactly one 3 s window: the paper's forecast of it."""
+    params = memory_params(weights_dt)
+    path = curved_path(200, obs_dt)
+    pred = OnlinePredictor(params, obs_dt)
+    n_hist = round(3.0 / obs_dt)
+    preds = run(pred, {5: path}, obs_dt, n_hist)
+    assert not any(p.ready[0] for p in preds[:-1]) and preds[-1].ready[0]
+    k = round(weights_dt / obs_dt)
+    window = path[n_hist - 1::-k][::-1]  # the positions the ready phase was fed, at the weights' rate
+    assert len(window) == round(3.0 / weights_dt)
+    offline = mnn_forecast(params, window[None], round(5.0 / weights_dt))[0]
+    online = preds[-1].positions[0]
+    assert online.shape == (round(5.0 / obs_dt), 2)
+    np.testing.assert_allclose(online[k - 1::k], offline, rtol=0, atol=1e-9)
+    if k > 1:  # points between the weights' samples are linear interpolations
+        np.testing.assert_allclose(online[0], 0.5 * (path[n_hist - 1] + offline[0]), atol=1e-9)
+
+
+def test_finer_weights_feed_sub_differences() -> None:
+    """20 Hz weights at a 10 Hz policy: a straight path split in two equals the 20 Hz forecast."""
+    params = memory_params(0.05)
+    path20 = np.stack([50 + 20.0 * np.arange(400) * 0.05, np.full(400, 8.0)], axis=1)
+    pred = OnlinePredictor(params, 0.1)
+    preds = run(pred, {1: path20[::2]}, 0.1, 30)
+    assert preds[-1].ready[0] and not preds[-2].ready[0]
+    offline = mnn_forecast(params, path20[:59][None], 100)[0]
+    np.testing.assert_allclose(preds[-1].positions[0], offline[1::2], atol=1e-9)
+
+
+def test_straight_constant_speed_rogue_within_the_weights_own_evaluation() -> None:
+    """A rogue on a straight constant-speed path in the env: live RMSE <= the weights' held-out RMSE."""
+    if not NGSIM_CSV.is_file():
+        pytest.skip(f"{NGSIM_CSV} (the NGSIM dev sample the ngsim weights were evaluated on) is absent")
+    from predictor.metrics import horizon_steps, rmse_at
+    from predictor.ngsim import load_ngsim
+    from predictor.windows import make_windows
+
+    params = load_weights("ngsim")
+    held_out = set(params.provenance["test_vehicles"])
+    tracks = [t for t in load_ngsim(NGSIM_CSV).tracks if t.vehicle in held_out]
+    w = make_windows(tracks)
+    own = rmse_at(mnn_forecast(params, w.history, w.future.shape[1]), w.future, horizon_steps(params.dt))
+
+    env = envs.RogueHighwayEnv(config={
+        "normal_vehicles_count": 0, "rogue_vehicles_count": 1, "ego_autopilot": True,
+        "rogue": {"behaviours": {"tailgating": 1.0}}, "prediction": {"weights": "ngsim"}})
+    env.reset(seed=2)
+    rogue = next(v for v in env.road.vehicles if v.is_rogue)
+    # Alone in its lane at its desired speed, IDM keeps it; the ego keeps pace in another lane so
+    # the rogue is never recycled.
+    rogue.target_speed = rogue.speed
+    env.vehicle.target_speed = env.vehicle.speed = rogue.speed
+    assert rogue.lane_index != env.vehicle.lane_index
+    track = []
+    for _ in range(260):
+        env.step(None)
+        track.append(rogue.position.copy())
+    track = np.array(track)
+    step = np.diff(track, axis=0)
+    assert np.ptp(step[:, 0]) < 1e-9 and np.ptp(track[:, 1]) < 1e-9  # truly straight, constant speed
+    acc = env.online_predictor.accuracy()
+    assert acc["count"][-1] > 50
+    assert np.all(np.array(acc["mnn"]) <= own), (acc["mnn"], own.tolist())
+    assert acc["cv"] == pytest.approx([0.0] * 5, abs=1e-9)
+
+
+def test_cv_network_on_straight_path_is_exact() -> None:
+    """Anchoring, cumulative sum and interpolation: a CV network on a straight path has no error."""
+    for weights_dt in (0.05, 0.1):
+        pred = OnlinePredictor(cv_params(weights_dt), 0.05)
+        t = np.arange(300) * 0.05
+        path = np.stack([10 + 27.0 * t, 2.0 - 0.3 * t], axis=1)
+        preds = run(pred, {3: path}, 0.05, 300)
+        p = preds[100]
+        truth = path[101:201]
+        np.testing.assert_allclose(p.positions[0], truth, atol=1e-6)
+        assert max(pred.accuracy()["mnn"]) < 1e-6
+
+
+def test_live_accuracy_known_answer() -> None:
+    """Constant acceleration: CV from the last difference misses by a dt^2 n (n + 1) / 2 at n steps."""
+    a, dt = 0.8, 0.05
+    i = np.arange(400)
+    path = np.stack([0.5 * a * (i * dt) ** 2, np.zeros(400)], axis=1)
+    pred = OnlinePredictor(cv_params(), dt)
+    run(pred, {9: path}, dt, 400)
+    acc = pred.accuracy()
+    n = np.array([20, 40, 60, 80, 100])
+    expected = 0.5 * a * dt**2 * n * (n + 1)
+    np.testing.assert_allclose(acc["cv"], expected, rtol=1e-9)
+    np.testing.assert_allclose(acc["mnn"], expected, rtol=1e-5)
+    assert acc["count"] == [400 - 59 - k for k in n]
+    table = pred.accuracy_table()
+    assert "MNN" in table and "constant velocity" in table and f"{expected[-1]:.3f}" in table
+
+
+def test_lookahead_unchanged_by_other_vehicles() -> None:
+    params = memory_params()
+    a = curved_path(150, 0.05)
+    b = curved_path(150, 0.05, x0=300.0, y0=8.0, speed=31.0)
+    b[:20] = np.nan  # appears at step 20
+    b[120:] = np.nan  # leaves at step 120
+    alone = run(OnlinePredictor(params, 0.05), {1: a}, 0.05, 150)
+    both = run(OnlinePredictor(params, 0.05), {2: b, 1: a}, 0.05, 150)
+    for p, q in zip(alone, both):
+        row = int(np.flatnonzero(q.ids == 1)[0])
+        assert p.ready[0] == q.ready[row]
+        # Equal up to BLAS rounding (a matrix product over 1 or 2 rows may round differently).
+        np.testing.assert_allclose(p.positions[0], q.positions[row], rtol=0, atol=1e-9)
+    assert both[100].ready.tolist() == [True, True] and both[60].ready.tolist() == [False, True]
+
+
+def test_running_state_is_not_disturbed_by_the_rollout() -> None:
+    params = memory_params()
+    path = curved_path(120, 0.05)
+    rolling = OnlinePredictor(params, 0.05)  # rolls out from step 59 on
+    quiet = OnlinePredictor(params, 0.05, history=100.0)  # never ready: never rolls out
+    run(rolling, {4: path}, 0.05, 120)
+    run(quiet, {4: path}, 0.05, 120)
+    assert rolling.current.ready[0] and not quiet.current.ready[0]
+    np.testing.assert_array_equal(rolling.running_state(4), quiet.running_state(4))
+
+
+def test_recycled_vehicle_gets_a_fresh_state() -> None:
+    params = memory_params()
+    old = curved_path(200, 0.05)
+    new = curved_path(200, 0.05, x0=-400.0, speed=20.0)
+    old[100:] = np.nan
+    new[:100] = np.nan
+    pred = OnlinePredictor(params, 0.05)
+    preds = run(pred, {1: old, 2: new}, 0.05, 200)
+    fresh = run(OnlinePredictor(params, 0.05), {2: new[100:]}, 0.05, 100)
+    assert preds[99].ids.tolist() == [1] and preds[100].ids.tolist() == [2]
+    assert not preds[100].ready[0] and not preds[158].ready[0] and preds[159].ready[0]
+    np.testing.assert_array_equal(preds[199].positions, fresh[99].positions)
+    assert pred.capacity == 8 and pred.tracked == 1
+
+
+def test_memory_is_bounded_over_a_long_run() -> None:
+    """Ten simulated minutes of 6 vehicles, one replaced every 30 s: the arrays never grow."""
+    pred = OnlinePredictor(cv_params(), 0.05)
+    rng = np.random.default_rng(1)
+    pos = rng.uniform(0, 500, (6, 2))
+    ids = np.arange(6)
+    sizes = []
+    for step in range(12_000):
+        if step and step % 600 == 0:  # every 30 s a new vehicle replaces one
+            ids = ids.copy()
+            ids[step // 600 % 6] = 100 + step
+        pos = pos + [1.4, 0.0]
+        pred.observe(ids, pos, step * 0.05)
+        if step % 3000 == 2999:
+            sizes.append(pred.nbytes())
+    assert len(set(sizes)) == 1 and pred.capacity == 8 and pred.tracked == 6
+    assert pred.accuracy()["count"][0] > 50_000
+
+
+def test_prediction_settings_and_errors(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    assert prediction_settings(None) is None and prediction_settings(False) is None
+    assert prediction_settings({"enabled": False}) is None
+    s = prediction_settings({"weights": "ngsim"})
+    assert s["enabled"] and s["horizon"] == 5.0 and s["history"] == 3.0
+    with pytest.raises(ConfigError, match=r"unknown config key 'prediction.horizn'; did you mean 'prediction.horizon'"):
+        prediction_settings({"horizn": 5})
+    with pytest.raises(ConfigError, match="prediction.history"):
+        prediction_settings({"history": -1})
+    with pytest.raises(ConfigError, match="prediction.backend"):
+        prediction_settings({"backend": "cuda"})
+    missing = tmp_path / "nope.npz"
+    with pytest.raises(ConfigError, match=f"'prediction.weights' = '{missing}'.*does not exist"):
+        envs.RogueHighwayEnv(config={"prediction": {"weights": str(missing)}, "normal_vehicles_count": 2,
+                                     "rogue_vehicles_count": 1})
+    import predictor.weights_io as wio
+
+    monkeypatch.setattr(wio, "DEFAULT_WEIGHTS", "not-shipped")  # the default, whether or not it ships
+    with pytest.raises(ConfigError, match=r"null \(the packaged default\).*predictor/weights/not-shipped\.npz"):
+        envs.RogueHighwayEnv(config={"normal_vehicles_count": 2, "rogue_vehicles_count": 1})
+    odd = save_weights(cv_params(0.03), tmp_path / "odd.npz")
+    with pytest.raises(ConfigError, match="dt 0.03 s and the observation step 0.05 s"):
+        envs.RogueHighwayEnv(config={"prediction": {"weights": str(odd)}, "normal_vehicles_count": 2,
+                                     "rogue_vehicles_count": 1})
+    with pytest.raises(ConfigError, match="prediction.horizon"):
+        OnlinePredictor(cv_params(), 0.05, horizon=5.01)
+
+
+def test_env_exposes_predictions_in_info_and_on_the_predictor(tmp_path: Path) -> None:
+    weights = save_weights(memory_params(), tmp_path / "w.npz")
+    cfg = {"normal_vehicles_count": 6, "rogue_vehicles_count": 3, "ego_autopilot": True,
+           "prediction": {"weights": str(weights)}}
+    env = envs.RogueHighwayEnv(config=cfg)
+    _, info = env.reset(seed=4)
+    assert info["predictions"]["ready"].tolist() == [False] * 3
+    for step in range(1, 86):
+        _, _, _, _, info = env.step(None)
+        p = info["predictions"]
+        current = env.online_predictor.current
+        assert p["positions"] is current.positions and p["ids"].tolist() == current.ids.tolist()
+        rogue_ids = sorted(v.vehicle_id for v in env.road.vehicles if v.is_rogue)
+        assert sorted(p["ids"].tolist()) == rogue_ids
+        assert p["positions"].shape == (3, 100, 2) and np.all(np.isfinite(p["positions"]))
+        assert p["ready"].tolist() == [step >= 59] * 3
+    assert info["prediction_accuracy"]["count"][0] > 0 and info["prediction_accuracy"]["mnn"][1] is None
+    assert env.online_predictor.settings["weights"] == str(weights)
+    same = env.online_predictor
+    env.reset(seed=5)
+    assert env.online_predictor is same  # same settings: reused, not reloaded
+    env.reset(options={"config": {"prediction": False}})
+    assert env.online_predictor is None
+    _, _, _, _, info = env.step(None)
+    assert "predictions" not in info
+
+
+def test_hand_set_predictor_is_kept() -> None:
+    env = envs.RogueHighwayEnv(config={"normal_vehicles_count": 3, "rogue_vehicles_count": 2, "prediction": False})
+    mine = OnlinePredictor(cv_params(), 0.05, horizon=2.0)
+    env.online_predictor = mine
+    _, info = env.reset(seed=0)
+    assert env.online_predictor is mine and info["predictions"]["positions"].shape == (2, 40, 2)
+    _, _, _, _, info = env.step(1)
+    assert info["prediction_accuracy"]["horizons"] == [1.0, 2.0]
