@@ -757,8 +757,12 @@ def render_video(
     live: bool = False,
     gif: bool = False,
     progress: bool = False,
+    start: float = 0.0,
 ) -> RenderResult:
     """Simulate `seconds` of rogue traffic and write a video with MNN look-aheads and actual tracks.
+
+    The clip begins `start` simulated seconds into the episode (e.g. 3 s, once the predictor has
+    the history it needs for a look-ahead).
 
     Default (future) mode: the simulation runs 5 s ahead of the drawing, so each frame shows every
     rogue vehicle's actual next 5 s (red) against the look-ahead the online predictor made at that
@@ -771,13 +775,15 @@ def render_video(
 
     if not (0 < float(seconds) <= 24 * 3600):
         raise RoguesimError(f"--seconds {seconds}: must be positive (and at most a day)")
+    if not (0 <= float(start) <= 24 * 3600):
+        raise RoguesimError(f"--start {start}: must be >= 0 seconds (and at most a day)")
     path = Path(out)
     if gif and path.suffix.lower() != ".gif":
         path = path.with_suffix(".gif")
     video_format(path)
     follow_id = parse_follow(follow)
     settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
-    env = make_env(seed, seconds, weights)
+    env = make_env(seed, float(start) + float(seconds), weights)
     try:
         fps = float(env.config["policy_frequency"])
         n = max(int(round(float(seconds) * fps)), 1)
@@ -785,7 +791,7 @@ def render_video(
         renderer = FrameRenderer(env.road, settings, rogue_color=_rogue_color(env))
         with VideoWriter(path, settings.width, settings.height, fps=fps, pixel_format=renderer.pixel_format) as writer:
             drawn, sim_s, draw_s = render_stream(env, writer, renderer, n, follow_id, future=not live,
-                                                 progress=progress)
+                                                 progress=progress, skip=int(round(float(start) * fps)))
             t_close = time.perf_counter()
         draw_s += time.perf_counter() - t_close  # the encoder finishing the queued frames
         op = env.online_predictor
@@ -799,9 +805,9 @@ def render_video(
 
 def render_stream(
     env: object, writer: object, renderer: FrameRenderer, frames: int, follow: int = 0, future: bool = True,
-    progress: bool = False,
+    progress: bool = False, skip: int = 0,
 ) -> tuple[int, float, float]:
-    """Step a reset env and draw `frames` frames into `writer` (its `write` takes frame bytes).
+    """Step a reset env `skip` times, then draw `frames` frames into `writer` (`write` takes bytes).
 
     future: the simulation runs the look-ahead horizon ahead of the drawing and each frame shows
     the actual future; otherwise each step is drawn at once with the actual past. Returns (frames
@@ -817,7 +823,7 @@ def render_stream(
     label = "actual next 5 s" if future else "actual past 5 s"
     camera = Camera(follow)
     tracks = TrackStore(horizon + 1)
-    pending: deque[FrameState] = deque()
+    pending: deque[tuple[int, FrameState]] = deque()
     action = _idle_action(base)
     sim_s = draw_s = 0.0
     drawn = 0
@@ -825,21 +831,21 @@ def render_stream(
     def draw_oldest() -> None:
         nonlocal drawn, draw_s
         t = time.perf_counter()
-        frame = pending.popleft()
-        actual = actual_tracks(tracks, frame, drawn, horizon, future=future)
+        index, frame = pending.popleft()
+        actual = actual_tracks(tracks, frame, index, horizon, future=future)
         writer.write(renderer.draw(frame, camera.centre(frame), actual, label))  # type: ignore[attr-defined]
         drawn += 1
         draw_s += time.perf_counter() - t
 
-    for k in _progress(range(frames + lag), progress, "rendering"):
+    for k in _progress(range(skip + frames + lag), progress, "rendering"):
         t = time.perf_counter()
         _, _, terminated, truncated, info = base.step(action)
         frame = frame_from_env(base, info)
         tracks.add_frame(k, frame)
         sim_s += time.perf_counter() - t
-        if k < frames:
-            pending.append(frame)  # frames past the clip only serve as the last frames' future
-        if k >= lag and pending:
+        if skip <= k < skip + frames:
+            pending.append((k, frame))  # frames past the clip only serve as the last frames' future
+        if k >= skip + lag and pending:
             draw_oldest()
         if terminated or truncated:
             break
@@ -848,9 +854,12 @@ def render_stream(
     return drawn, sim_s, draw_s
 
 
+DEMO_START = 3.0  # the predictor's default history: every rogue car on the road has a look-ahead
+
+
 def run_demo(out: str | os.PathLike[str] = "videos/demo.mp4", progress: bool = False) -> RenderResult:
-    """The packaged demo: 20 s of rogue traffic, seed 0, default weights, camera on the ego."""
-    return render_video(out, seconds=20.0, seed=0, progress=progress)
+    """The packaged demo: 20 s of rogue traffic (from 3 s in), seed 0, default weights, camera on the ego."""
+    return render_video(out, seconds=20.0, seed=0, start=DEMO_START, progress=progress)
 
 
 def format_rmse_table(result: RenderResult) -> str:

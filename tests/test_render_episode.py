@@ -119,6 +119,16 @@ def test_camera_follows_a_rogue_vehicle(tmp_path):
         assert (np.abs(column - color).sum(-1) < 60).sum() > 5
 
 
+def test_clip_can_start_once_the_predictor_is_warm(tmp_path):
+    cold = render_video(tmp_path / "cold.mp4", seconds=0.5, seed=SEED, size=SIZE, weights=WEIGHTS)
+    warm = render_video(tmp_path / "warm.mp4", seconds=0.5, seed=SEED, size=SIZE, weights=WEIGHTS, start=3.5)
+    assert cold.frames == warm.frames == 10
+    first_cold = iio.imread(tmp_path / "cold.mp4", index=0)
+    first_warm = iio.imread(tmp_path / "warm.mp4", index=0)
+    # At t=0 only the ego car is green; 3.5 s in, the look-aheads are there from the first frame.
+    assert greenish(first_warm).sum() > greenish(first_cold).sum() + 100
+
+
 def test_live_mode_draws_the_actual_past(tmp_path):
     out = tmp_path / "live.mp4"
     result = render_video(out, seconds=SECONDS, seed=SEED, size=SIZE, live=True, weights=WEIGHTS)
@@ -151,6 +161,7 @@ def test_gif_option_from_the_command_line(tmp_path, capsys):
         (["--size", "641x160"], "641x160"),
         (["--size", "wide"], "'wide'"),
         (["--seconds", "0"], "--seconds"),
+        (["--start", "-1"], "--start"),
         (["--weights", "no-such-weights"], "no-such-weights"),
     ],
 )

@@ -10,8 +10,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "demo",
         help="20 s of rogue traffic with live MNN predictions -> videos/demo.mp4",
-        description="Run 20 s of rogue-highway-v0 traffic (seed 0) with the packaged default MNN weights "
-                    "predicting every rogue vehicle's next 5 s, write the video and print the live RMSE.",
+        description="Run 20 s of rogue-highway-v0 traffic (seed 0, from 3 s in, once the predictor has its "
+                    "history) with the packaged default MNN weights predicting every rogue vehicle's next "
+                    "5 s, write the video and print the live RMSE.",
     )
     p.add_argument("--out", default="videos/demo.mp4", metavar="PATH",
                    help="output video, relative to the current directory (default videos/demo.mp4)")

@@ -16,6 +16,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--out", required=True, metavar="FILE", help="output video (.mp4, or .gif)")
     p.add_argument("--seconds", type=float, default=10.0, metavar="S", help="clip length in simulated seconds (default 10)")
+    p.add_argument("--start", type=float, default=0.0, metavar="S",
+                   help="begin the clip S simulated seconds into the episode (default 0; look-aheads "
+                        "appear once a vehicle has 3 s of history)")
     p.add_argument("--seed", type=int, default=0, metavar="S", help="episode seed (default 0)")
     p.add_argument("--follow", default="ego", metavar="ego|rogue:ID",
                    help="vehicle the camera follows (default ego); a rogue vehicle's id is shown above it")
@@ -36,7 +39,7 @@ def run(args: argparse.Namespace) -> int:
     result = render_video(
         args.out, seconds=args.seconds, seed=args.seed, follow=args.follow, weights=args.weights,
         size=parse_size(args.size), scaling=args.zoom, live=args.live, gif=args.gif,
-        progress=not args.no_progress,
+        progress=not args.no_progress, start=args.start,
     )
     if result.mode == "live":
         timing = f"simulated, drawn and encoded in {result.draw_seconds:.1f} s"
