@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import io
+import resource
 import shutil
 import sys
 import tempfile
@@ -90,27 +91,42 @@ def bench_formats(vehicles: int, frames: int, repeat: int, source: str | None) -
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def _cpu_seconds() -> float:
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
 def bench_generate(episodes: int, duration: float, rogues: int, normals: int, fmt: str) -> None:
     """Rows/s and episodes/s of `roguesim.generate.generate_dataset` with 1 and 2 workers."""
     from roguesim.generate import GenerateSettings, generate_dataset
 
     print(f"generation benchmark: {episodes} episodes of {duration:g} s, {rogues} rogues + {normals} normals, "
           f"{fmt}")
-    print(f"{'workers':>7} {'wall s':>8} {'episodes/s':>11} {'rows/s':>9} {'rows':>9}  identical")
+    # CPU seconds (this process + its reaped workers) show the work done, whatever else the machine
+    # is running; wall-clock rates show what the run got.
+    print(f"{'workers':>7} {'wall s':>8} {'cpu s':>7} {'episodes/s':>11} {'rows/s':>9} "
+          f"{'rows/cpu-s':>10} {'rows':>9}  identical")
     reference: dict[str, bytes] | None = None
+    # Warm-up: imports and JIT compilation would otherwise be charged to the first measured run.
+    warm = Path(tempfile.mkdtemp(prefix="roguesim-warm-"))
+    generate_dataset(warm, GenerateSettings(episodes=1, duration=1.0, rogues=1, normals=1), progress=False)
+    shutil.rmtree(warm, ignore_errors=True)
     for workers in (1, 2):
         out = Path(tempfile.mkdtemp(prefix=f"roguesim-gen{workers}-"))
         try:
             settings = GenerateSettings(episodes=episodes, duration=duration, rogues=rogues,
                                         normals=normals, seed=0, fmt=fmt)
+            cpu0 = _cpu_seconds()
             t0 = time.perf_counter()
             summary = generate_dataset(out, settings, workers=workers, progress=False)
             wall = time.perf_counter() - t0
+            cpu = _cpu_seconds() - cpu0
             files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
             same = "-" if reference is None else str(files == reference)
             reference = reference or files
-            print(f"{workers:>7} {wall:8.2f} {episodes / wall:11.3f} {summary.rows / wall:9.0f} "
-                  f"{summary.rows:>9}  {same}")
+            print(f"{workers:>7} {wall:8.2f} {cpu:7.2f} {episodes / wall:11.3f} {summary.rows / wall:9.0f} "
+                  f"{summary.rows / cpu:10.0f} {summary.rows:>9}  {same}")
         finally:
             shutil.rmtree(out, ignore_errors=True)
 
@@ -124,10 +140,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--from", dest="source", metavar="DIR",
                         help="formats: measure on episode 0 of this dataset instead of a synthetic one")
-    parser.add_argument("--episodes", type=int, default=4, help="generate: episodes per run")
-    parser.add_argument("--duration", type=float, default=10.0, help="generate: seconds per episode")
+    parser.add_argument("--episodes", type=int, default=6, help="generate: episodes per run")
+    parser.add_argument("--duration", type=float, default=30.0, help="generate: seconds per episode")
     parser.add_argument("--rogues", type=int, default=20)
-    parser.add_argument("--normals", type=int, default=40)
+    parser.add_argument("--normals", type=int, default=80)
     parser.add_argument("--format", dest="fmt", choices=dataset.FORMATS, default="parquet")
     args = parser.parse_args(argv)
     print(f"python {sys.version.split()[0]}, pyarrow {pa.__version__}")
