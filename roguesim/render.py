@@ -758,11 +758,13 @@ def render_video(
     gif: bool = False,
     progress: bool = False,
     start: float = 0.0,
+    still: str | os.PathLike[str] | None = None,
 ) -> RenderResult:
     """Simulate `seconds` of rogue traffic and write a video with MNN look-aheads and actual tracks.
 
     The clip begins `start` simulated seconds into the episode (e.g. 3 s, once the predictor has
-    the history it needs for a look-ahead).
+    the history it needs for a look-ahead). `still`: also save the clip's middle frame, lossless, as
+    a PNG there.
 
     Default (future) mode: the simulation runs 5 s ahead of the drawing, so each frame shows every
     rogue vehicle's actual next 5 s (red) against the look-ahead the online predictor made at that
@@ -781,6 +783,8 @@ def render_video(
     if gif and path.suffix.lower() != ".gif":
         path = path.with_suffix(".gif")
     video_format(path)
+    if still is not None and Path(still).suffix.lower() != ".png":
+        raise RoguesimError(f"--still {still}: expected a .png file name")
     follow_id = parse_follow(follow)
     settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
     env = make_env(seed, float(start) + float(seconds), weights)
@@ -790,10 +794,13 @@ def render_video(
         check_follow(frame_from_env(env), follow_id)
         renderer = FrameRenderer(env.road, settings, rogue_color=_rogue_color(env))
         with VideoWriter(path, settings.width, settings.height, fps=fps, pixel_format=renderer.pixel_format) as writer:
-            drawn, sim_s, draw_s = render_stream(env, writer, renderer, n, follow_id, future=not live,
+            tee = _KeepOne(writer, n // 2)
+            drawn, sim_s, draw_s = render_stream(env, tee, renderer, n, follow_id, future=not live,
                                                  progress=progress, skip=int(round(float(start) * fps)))
             t_close = time.perf_counter()
         draw_s += time.perf_counter() - t_close  # the encoder finishing the queued frames
+        if still is not None and tee.kept is not None:
+            save_png(renderer.to_rgb(tee.kept), still)
         op = env.online_predictor
         accuracy, table = op.accuracy(), op.accuracy_table()
         simulated = float(env.time)
@@ -855,6 +862,35 @@ def render_stream(
 
 
 DEMO_START = 3.0  # the predictor's default history: every rogue car on the road has a look-ahead
+
+
+class _KeepOne:
+    """Passes frames on to a writer and keeps a copy of frame number `index`."""
+
+    def __init__(self, writer: object, index: int) -> None:
+        self.writer, self.index, self.count = writer, index, 0
+        self.kept: bytes | None = None
+
+    def write(self, data: bytes) -> None:
+        if self.count == self.index:
+            self.kept = data
+        self.count += 1
+        self.writer.write(data)  # type: ignore[attr-defined]
+
+
+def save_png(rgb: np.ndarray, path: str | os.PathLike[str]) -> Path:
+    """Write an (H, W, 3) RGB frame as a PNG, atomically (temporary file, then rename)."""
+    import imageio.v3 as iio
+
+    out = Path(path)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.stem}.{os.getpid()}.partial.png")
+    try:
+        iio.imwrite(tmp, np.ascontiguousarray(rgb), extension=".png")
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
 
 
 def run_demo(out: str | os.PathLike[str] = "videos/demo.mp4", progress: bool = False) -> RenderResult:

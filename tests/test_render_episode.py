@@ -153,6 +153,18 @@ def test_gif_option_from_the_command_line(tmp_path, capsys):
     assert str(gif) in capsys.readouterr().out
 
 
+def test_still_is_the_middle_frame_lossless(tmp_path):
+    out, still = tmp_path / "clip.mp4", tmp_path / "stills" / "mid.png"
+    rc = main(["render", "--out", str(out), "--seconds", "0.5", "--size", "320x80", "--still", str(still),
+               "--weights", WEIGHTS, "--no-progress"])
+    assert rc == 0
+    png = iio.imread(still)
+    assert png.shape == (80, 320, 3) and not frame_is_blank(png)
+    decoded = iio.imread(out, index=5)  # frame 5 of 10
+    assert np.abs(png.astype(int) - decoded).mean() < 8  # the same picture, up to H.264 loss
+    assert np.abs(png.astype(int) - iio.imread(out, index=0)).mean() > np.abs(png.astype(int) - decoded).mean()
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -162,6 +174,7 @@ def test_gif_option_from_the_command_line(tmp_path, capsys):
         (["--size", "wide"], "'wide'"),
         (["--seconds", "0"], "--seconds"),
         (["--start", "-1"], "--start"),
+        (["--still", "frame.jpg"], "frame.jpg"),
         (["--weights", "no-such-weights"], "no-such-weights"),
     ],
 )

@@ -28,6 +28,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--live", action="store_true",
                    help="draw while simulating: red shows the actual past 5 s instead of the future")
     p.add_argument("--gif", action="store_true", help="write a GIF instead of an MP4 (FILE's suffix becomes .gif)")
+    p.add_argument("--still", metavar="PNG", help="also save the clip's middle frame as a lossless PNG")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -39,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     result = render_video(
         args.out, seconds=args.seconds, seed=args.seed, follow=args.follow, weights=args.weights,
         size=parse_size(args.size), scaling=args.zoom, live=args.live, gif=args.gif,
-        progress=not args.no_progress, start=args.start,
+        progress=not args.no_progress, start=args.start, still=args.still,
     )
     if result.mode == "live":
         timing = f"simulated, drawn and encoded in {result.draw_seconds:.1f} s"
@@ -48,5 +49,7 @@ def run(args: argparse.Namespace) -> int:
                   f"({result.frames / max(result.draw_seconds, 1e-9):.0f} frames/s)")
     print(f"{result.path}: {result.frames} frames, {result.width}x{result.height}, {result.fps:g} fps "
           f"({result.mode} mode); {timing}")
+    if args.still:
+        print(f"{args.still}: middle frame (PNG)")
     print(format_rmse_table(result))
     return 0
