@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any
 
 import gymnasium as gym
@@ -80,12 +81,13 @@ class RoguePredictionObservation(gym.ObservationWrapper, gym.utils.RecordConstru
         self.interval = float(interval)
         self.max_distance = float(max_distance)
         self.flatten = flatten
-        self.dict_space = spaces.Dict({
-            "observation": env.observation_space,
-            "predictions": spaces.Box(-self.max_distance, self.max_distance,
-                                      (self.num_vehicles, self.num_points, 2), np.float32),
-            "mask": spaces.MultiBinary(self.num_vehicles),
-        })
+        # An OrderedDict keeps this key order (a plain dict would be sorted), also when flattened.
+        self.dict_space = spaces.Dict(OrderedDict([
+            ("observation", env.observation_space),
+            ("predictions", spaces.Box(-self.max_distance, self.max_distance,
+                                       (self.num_vehicles, self.num_points, 2), np.float32)),
+            ("mask", spaces.MultiBinary(self.num_vehicles)),
+        ]))
         self.observation_space = spaces.flatten_space(self.dict_space) if flatten else self.dict_space
         self._index = self._sample_index()
 
