@@ -149,10 +149,22 @@ def table_from_columns(columns: Mapping[str, Any]) -> pa.Table:
     for col in COLUMNS:
         values = columns[col.name]
         if pa.types.is_string(col.type):
-            arrays.append(pa.array(np.asarray(values, dtype=object).tolist(), type=col.type))
+            arrays.append(_string_array(values))
         else:
             arrays.append(pa.array(np.asarray(values).astype(col.type.to_pandas_dtype(), copy=False)))
     return pa.Table.from_arrays(arrays, schema=SCHEMA)
+
+
+def _string_array(values: Any) -> pa.Array:
+    """Labels as an Arrow string array, built from the few distinct values (no Python str per row)."""
+    if isinstance(values, (pa.Array, pa.ChunkedArray)):
+        return values.cast(pa.string())
+    arr = np.asarray(values)
+    if arr.dtype.kind not in "US":
+        arr = arr.astype(str)
+    uniq, codes = np.unique(arr, return_inverse=True)
+    labels = pa.array([str(u) for u in uniq], type=pa.string())
+    return pa.DictionaryArray.from_arrays(pa.array(codes.astype(np.int32)), labels).cast(pa.string())
 
 
 def encode_table(table: pa.Table, fmt: str) -> bytes:
