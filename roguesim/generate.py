@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -179,14 +180,34 @@ def _plain(value: Any) -> Any:
 
 
 def package_versions() -> dict[str, str]:
-    """Versions of Python and the packages that shape the data."""
+    """Versions of Python and the packages that shape the data, and a hash of the scenario's source."""
+    return dict(_versions())
+
+
+@functools.lru_cache(maxsize=1)
+def _versions() -> dict[str, str]:
     versions = {"python": platform.python_version()}
     for name in _VERSIONED_PACKAGES:
         try:
             versions[name] = importlib_metadata.version(name)
         except importlib_metadata.PackageNotFoundError:
             versions[name] = "not installed"
+    versions["envs-source-sha256"] = _source_digest()
     return versions
+
+
+def _source_digest() -> str:
+    """SHA-256 over the envs package's and this module's source files.
+
+    A version number does not change while the scenario is being edited; this does, so --resume
+    refuses to mix episodes simulated by different code."""
+    import envs
+
+    files = sorted(Path(envs.__file__).parent.glob("*.py")) + [Path(__file__), Path(dataset.__file__)]
+    digest = hashlib.sha256()
+    for path in files:
+        digest.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
 
 
 # ---------------------------------------------------------------------------------- one episode

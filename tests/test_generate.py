@@ -282,3 +282,14 @@ def test_seed_rule_in_metadata_is_the_one_used(small):
     s = np.random.SeedSequence([7, 1]).generate_state(2, np.uint32)
     assert info.seed == ((int(s[1]) << 32) | int(s[0])) >> 1
     assert "SeedSequence([base_seed, episode])" in info.metadata["generator"]["episode_seed_rule"]
+
+
+def test_resume_refuses_other_code_or_versions(small, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(small, out)
+    manifest = json.loads((out / "dataset.json").read_text())
+    assert len(manifest["versions"]["envs-source-sha256"]) == 64
+    manifest["versions"]["envs-source-sha256"] = "0" * 64
+    (out / "dataset.json").write_text(json.dumps(manifest))
+    with pytest.raises(RoguesimError, match=r"package version 'envs-source-sha256' was '0000"):
+        generate_dataset(out, SMALL, resume=True, progress=False)
