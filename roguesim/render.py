@@ -182,23 +182,25 @@ def _plot(pixels: np.ndarray, xy: np.ndarray, colors: np.ndarray, brush: np.ndar
 
 
 def dashed_pixels(
-    lines: Sequence[np.ndarray], colors: np.ndarray, on: int = 2, off: int = 2
+    lines: Sequence[np.ndarray], colors: np.ndarray, starts: Sequence[int] | None = None, on: int = 2, off: int = 2
 ) -> tuple[np.ndarray, np.ndarray]:
     """Pixels of dashed polylines: segment i (point i to i+1) is drawn when i mod (on + off) < on.
 
-    `lines` are (k_j, 2) float pixel coordinates; segment i of every line gets colour `colors[i]`.
-    Returns ((p, 2) int pixels, (p, 3) colours), sampled densely enough to leave no gaps.
+    `lines` are (k_j, 2) float pixel coordinates whose first point is sample `starts[j]` (0 if not
+    given) of the horizon; segment i gets colour `colors[i]`, so the dash pattern and the fade stay
+    tied to the horizon. Returns ((p, 2) int pixels, (p, 3) colours), dense enough to leave no gaps.
     """
     p0s, p1s, cols = [], [], []
-    for line in lines:
+    for j, line in enumerate(lines):
         k = len(line) - 1
         if k < 1:
             continue
+        k0 = starts[j] if starts is not None else 0
         seg = np.arange(k)
-        seg = seg[(seg % (on + off)) < on]
+        seg = seg[((seg + k0) % (on + off)) < on]
         p0s.append(line[seg])
         p1s.append(line[seg + 1])
-        cols.append(colors[np.minimum(seg, len(colors) - 1)])
+        cols.append(colors[np.minimum(seg + k0, len(colors) - 1)])
     if not p0s:
         return np.zeros((0, 2), np.int64), np.zeros((0, 3), np.uint8)
     p0, p1, col = np.concatenate(p0s), np.concatenate(p1s), np.concatenate(cols)
@@ -361,18 +363,21 @@ class FrameRenderer:
         centre: np.ndarray,
         actual: dict[int, np.ndarray] | None = None,
         actual_label: str = "actual",
+        actual_start: int = 0,
     ) -> bytes:
         """Draw one frame looking at world point `centre`; returns its bytes in `self.pixel_format`.
 
         `actual` maps rogue ids to their actual trajectory (k, 2) in world metres (future or past);
-        `actual_label` names it in the legend. `draw_rgb` gives an RGB array instead.
+        `actual_label` names it in the legend; `actual_start` is the frame number of their first point
+        (dots sit on even frame numbers, so they stay put from frame to frame). `draw_rgb` gives an
+        RGB array instead.
         """
         s = self.settings
         surf = self.surface
         origin = self.camera_origin(centre)
         self.background.draw(surf)
         in_view = self._draw_vehicles(frame, origin)
-        self._draw_overlays(frame, origin, in_view, actual or {})
+        self._draw_overlays(frame, origin, in_view, actual or {}, actual_start)
         if s.labels:
             self._draw_labels(frame, origin, in_view)
         if s.hud:
@@ -424,40 +429,44 @@ class FrameRenderer:
         return cache[n]
 
     def _draw_overlays(
-        self, frame: FrameState, origin: np.ndarray, in_view: np.ndarray, actual: dict[int, np.ndarray]
+        self, frame: FrameState, origin: np.ndarray, in_view: np.ndarray, actual: dict[int, np.ndarray],
+        actual_start: int,
     ) -> None:
         s = self.settings
         visible = frame.ids[in_view & (frame.kinds == KIND_ROGUE)]
         if not visible.size:
             return
         sc = self.surface.scaling
+        rows = {vid: i for i, vid in enumerate(frame.ids.tolist()) if in_view[i]}
         reds, greens = [], []
         if s.actual:
             for vid in visible.tolist():
                 pts = actual.get(vid)
                 if pts is not None and len(pts):
-                    reds.append(pts)
+                    reds.append(_outside_car(pts, frame, rows[vid]))
         if s.lookahead and frame.pred_ids.size:
-            vis = set(visible.tolist())
             for j, vid in enumerate(frame.pred_ids.tolist()):
-                if vid in vis:
-                    greens.append(frame.pred_positions[j])
+                if vid in rows:
+                    greens.append(_outside_car(frame.pred_positions[j], frame, rows[vid]))
         if not reds and not greens:
             return
         pixels = pygame.surfarray.pixels3d(self.surface)
         try:
             if reds:
                 # Red actual track: a dot every other sample (0.1 s at 20 Hz), dotted at speed.
-                n = max(len(r) for r in reds)
+                n = max(k0 + len(r) for k0, r in reds)
                 cols = self._colors(self._red, ACTUAL_RED, n, 0.3)
-                # Sample 0 is the car itself: the dots start 0.1 s away from it.
-                pts = world_to_pixels(np.concatenate([r[2::2] for r in reds]), origin, sc)
-                _plot(pixels, pts, np.concatenate([cols[2 : len(r) : 2] for r in reds]), _SQUARE3)
+                # r[i] is sample k0 + i, from frame actual_start + k0 + i (forward or backward in
+                # time: the parity is the same). Dots on even frames keep their place along the
+                # track from one video frame to the next instead of shimmering.
+                first = [(actual_start + k0) % 2 for k0, _ in reds]
+                dots = [(r[f::2], np.arange(k0 + f, k0 + len(r), 2)) for f, (k0, r) in zip(first, reds)]
+                pts = world_to_pixels(np.concatenate([d for d, _ in dots]), origin, sc)
+                _plot(pixels, pts, cols[np.concatenate([k for _, k in dots])], _SQUARE3)
             if greens:
-                n = max(len(g) for g in greens)
+                n = max(k0 + len(g) for k0, g in greens)
                 cols = self._colors(self._green, LOOKAHEAD_GREEN, n, s.fade)
-                lines = [(g - origin) * sc for g in greens]
-                pts, pcols = dashed_pixels(lines, cols)
+                pts, pcols = dashed_pixels([(g - origin) * sc for _, g in greens], cols, [k0 for k0, _ in greens])
                 _plot(pixels, pts, pcols, _SQUARE2)
         finally:
             del pixels  # unlocks the surface for blits
@@ -495,6 +504,16 @@ class FrameRenderer:
             # A see-through dark box: multiplying darkens what is under it, in one fill.
             self.surface.fill((90, 90, 90), (xx - 2, y - 2, bw, bh), special_flags=pygame.BLEND_RGB_MULT)
             self.surface.blit(img, (xx + 2, y))
+
+
+def _outside_car(points: np.ndarray, frame: FrameState, row: int) -> tuple[int, np.ndarray]:
+    """(k0, points[k0:]): a polyline from the first point that clears the car's body, so lines
+    start at its bumper rather than over it (k0 is that point's sample number)."""
+    reach = 0.5 * float(frame.lengths[row]) + 0.5
+    d = np.hypot(*(points - frame.positions[row]).T)
+    outside = np.flatnonzero(d >= reach)
+    k0 = int(outside[0]) if outside.size else len(points)
+    return k0, points[k0:]
 
 
 def frame_is_blank(rgb: np.ndarray) -> bool:
@@ -742,7 +761,7 @@ def draw_recording(
     for k in _progress(range(n), progress, "drawing"):
         frame = recording.frames[k]
         actual = actual_tracks(recording.tracks, frame, k, steps, future=True)
-        writer.write(renderer.draw(frame, camera.centre(frame), actual, "actual next 5 s"))  # type: ignore[attr-defined]
+        writer.write(renderer.draw(frame, camera.centre(frame), actual, "actual next 5 s", k))  # type: ignore[attr-defined]
     return n
 
 
@@ -840,7 +859,7 @@ def render_stream(
         t = time.perf_counter()
         index, frame = pending.popleft()
         actual = actual_tracks(tracks, frame, index, horizon, future=future)
-        writer.write(renderer.draw(frame, camera.centre(frame), actual, label))  # type: ignore[attr-defined]
+        writer.write(renderer.draw(frame, camera.centre(frame), actual, label, index))  # type: ignore[attr-defined]
         drawn += 1
         draw_s += time.perf_counter() - t
 
