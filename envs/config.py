@@ -23,16 +23,18 @@ class VehicleClass:
     speed_fraction: tuple[float, float]  # desired speed, as a fraction of the lane speed limit
 
 
-# From small cars to heavy trucks. "car" is highway-env's own 5 m x 2 m vehicle.
+# From small cars to heavy trucks. "car" is highway-env's own 5 m x 2 m vehicle with its IDM values.
+# ACC_MAX also bounds braking in IDMVehicle.act (the clip is symmetric), so heavy vehicles keep a
+# realistic braking authority and differ in COMFORT_ACC_MAX (how briskly they accelerate).
 VEHICLE_CLASSES: dict[str, VehicleClass] = {
     c.name: c
     for c in (
         VehicleClass("small_car", 4.0, 1.8, 6.0, 3.0, -5.0, (0.80, 1.00)),
         VehicleClass("car", 5.0, 2.0, 6.0, 3.0, -5.0, (0.80, 1.00)),
-        VehicleClass("suv", 5.4, 2.1, 5.0, 2.6, -5.0, (0.80, 0.95)),
-        VehicleClass("van", 6.0, 2.2, 4.0, 2.2, -4.5, (0.75, 0.90)),
-        VehicleClass("truck", 10.0, 2.5, 2.5, 1.4, -4.0, (0.65, 0.78)),
-        VehicleClass("heavy_truck", 16.0, 2.6, 2.0, 1.0, -3.5, (0.60, 0.72)),
+        VehicleClass("suv", 5.4, 2.1, 6.0, 2.6, -5.0, (0.80, 0.95)),
+        VehicleClass("van", 6.0, 2.2, 5.5, 2.0, -4.5, (0.75, 0.90)),
+        VehicleClass("truck", 10.0, 2.5, 5.0, 1.2, -4.0, (0.65, 0.78)),
+        VehicleClass("heavy_truck", 16.0, 2.6, 4.5, 0.8, -3.5, (0.60, 0.72)),
     )
 }
 
@@ -62,7 +64,7 @@ def default_rogue_config() -> dict:
             "max_speed": 60.0,  # replaces Vehicle.MAX_SPEED (40 m/s) for these vehicles [m/s]
         },
         "tailgating": {
-            "time_wanted": [0.3, 0.6],  # IDM time headway [s] (normal cars: 1.5 s)
+            "time_wanted": [0.4, 0.7],  # IDM time headway [s] (normal cars: 1.5 s)
             "jam_distance": 1.5,  # bumper-to-bumper jam distance [m] (normal cars: 5 m)
             "speed_factor": [0.95, 1.05],  # desired speed / lane speed limit
         },

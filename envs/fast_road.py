@@ -76,12 +76,12 @@ class FastRoadNetwork(RoadNetwork):
 
     def __init__(self) -> None:
         super().__init__()
-        self._lanes: dict | None = None
-        self._parallel: tuple | None = None
+        self._lanes: dict = {}
+        self._parallel: tuple = ()
 
     def add_lane(self, _from: str, _to: str, lane) -> None:
         super().add_lane(_from, _to, lane)
-        self._lanes = self._parallel = None
+        self._refresh()
 
     def _refresh(self) -> None:
         self._lanes = self.lanes_dict()
@@ -100,18 +100,17 @@ class FastRoadNetwork(RoadNetwork):
             self._parallel = ()
 
     def lanes(self) -> dict:
-        """Lane index -> lane, in graph order (cached)."""
-        if self._lanes is None:
-            self._refresh()
+        """Lane index -> lane, in graph order (kept current by add_lane; call _refresh after editing
+        `graph` directly)."""
         return self._lanes
 
     def get_lane(self, index: LaneIndex):
-        lane = self.lanes().get(index)
-        return lane if lane is not None else super().get_lane(index)
+        try:
+            return self._lanes[index]
+        except (KeyError, TypeError):  # e.g. a None lane id: RoadNetwork resolves or raises
+            return super().get_lane(index)
 
     def get_closest_lane_index(self, position: np.ndarray, heading: float | None = None) -> LaneIndex:
-        if self._parallel is None:
-            self._refresh()
         if not self._parallel:
             return super().get_closest_lane_index(position, heading)
         # RoadNetwork.get_closest_lane_index: argmin (first minimum) of distance_with_heading, lane order.

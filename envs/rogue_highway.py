@@ -241,43 +241,58 @@ class RogueHighwayEnv(HighwayEnv):
             self._step_collisions.append(record)
 
     def _recycle(self) -> None:
-        """Replace vehicles beyond the traffic stretch by new ones entering at its other end."""
+        """Every 0.25 s: replace vehicles beyond the traffic stretch by new ones entering at its other end."""
+        every = max(1, self.config["simulation_frequency"] // 4)
+        if self.steps % every:
+            return
         cfg = self.config
         ego = self.vehicle
         ego_x = float(ego.position[0])
         half, limit = cfg["traffic_length"] / 2, cfg["traffic_length"] / 2 + cfg["recycle_margin"]
-        leaving = [(v, float(v.position[0]) - ego_x) for v in self.road.vehicles if v is not ego]
+        vehicles = self.road.vehicles
+        dx = np.fromiter((v.position[0] for v in vehicles), dtype=np.float64, count=len(vehicles)) - ego_x
+        leaving = [vehicles[i] for i in np.flatnonzero(np.abs(dx) > limit) if vehicles[i] is not ego]
+        if not leaving:
+            return
+        table = self._lane_table()
         removed = set()
-        for old, dx in leaving:
-            if abs(dx) <= limit:
-                continue
-            edge = ego_x + (half if dx < 0 else -half)
-            spot = self._spawn_spot(edge, old.LENGTH)
+        for old in leaving:
+            edge = ego_x + (half if old.position[0] < ego_x else -half)
+            spot = self._spawn_spot(table, edge, old.LENGTH)
             if spot is None:
-                continue  # no room at the entry this tick: try again at the next one
+                continue  # no room at the entry now: try again later
             lane_id, speed = spot
             target = self._draw_target_speed(old.vehicle_class)
             speed = target if speed is None else min(speed, target)
-            self.road.vehicles.append(self._make_vehicle(old.behaviour, old.vehicle_class, lane_id, edge, speed, target))
+            new = self._make_vehicle(old.behaviour, old.vehicle_class, lane_id, edge, speed, target)
+            self.road.vehicles.append(new)
             removed.add(id(old))
+            table = self._lane_table()
         if removed:
             self.road.vehicles = [v for v in self.road.vehicles if id(v) not in removed]
 
-    def _spawn_spot(self, x: float, length: float) -> tuple[int, float | None] | None:
-        """The lane with most room around `x` and the speed of its nearest moving vehicle within 100 m,
-        or None when no lane has room."""
+    def _lane_table(self) -> np.ndarray:
+        """Rows of x, lane id, target lane id, length, speed, crashed for every vehicle."""
+        rows = [
+            (v.position[0], v.lane_index[2], getattr(v, "target_lane_index", v.lane_index)[2], v.LENGTH, v.speed, v.crashed)
+            for v in self.road.vehicles
+        ]
+        return np.array(rows, dtype=np.float64).reshape(len(rows), 6)
+
+    def _spawn_spot(self, table: np.ndarray, x: float, length: float) -> tuple[int, float | None] | None:
+        """The lane with most room around `x` (counting vehicles heading into it) and the speed of its
+        nearest moving vehicle within 100 m, or None when no lane has `_SPAWN_CLEARANCE` of room."""
+        d = np.abs(table[:, 0] - x)
+        room_all = d - (table[:, 3] + length) / 2
         best = None
         for lane_id in range(self.config["lanes_count"]):
-            room, near_speed, near_d = math.inf, None, 100.0
-            for v in self.road.vehicles:
-                if v.lane_index[2] != lane_id and getattr(v, "target_lane_index", v.lane_index)[2] != lane_id:
-                    continue
-                d = abs(float(v.position[0]) - x)
-                room = min(room, d - (v.LENGTH + length) / 2)
-                if d < near_d and not v.crashed:
-                    near_d, near_speed = d, float(v.speed)
-            if room >= _SPAWN_CLEARANCE and (best is None or room > best[0]):
-                best = (room, lane_id, near_speed)
+            in_lane = (table[:, 1] == lane_id) | (table[:, 2] == lane_id)
+            room = float(room_all[in_lane].min()) if in_lane.any() else math.inf
+            if room < _SPAWN_CLEARANCE or (best is not None and room <= best[0]):
+                continue
+            moving = in_lane & (table[:, 5] == 0) & (d < 100.0)
+            near = float(table[moving, 4][np.argmin(d[moving])]) if moving.any() else None
+            best = (room, lane_id, near)
         return None if best is None else (best[1], best[2])
 
     # ----- gym API -----------------------------------------------------------------------------------

@@ -40,6 +40,9 @@ def apply_class(vehicle: IDMVehicle, vclass: VehicleClass) -> None:
     vehicle.COMFORT_ACC_MIN = vclass.comfort_acc_min
     # highway-env's jam distance is 5 m + its 5 m vehicle length (centre to centre): keep 5 m + own length.
     vehicle.DISTANCE_WANTED = 5.0 + vclass.length
+    # No reversing on a highway: IDM queueing behind a wreck otherwise drives speeds negative
+    # (Vehicle.MIN_SPEED is -40 m/s) and vehicles back into the ones behind.
+    vehicle.MIN_SPEED = 0.0
 
 
 class RogueBehaviour:
