@@ -881,6 +881,7 @@ def render_stream(
 
 
 DEMO_START = 3.0  # the predictor's default history: every rogue car on the road has a look-ahead
+DEMO_SEED = 3  # a busy view: about 5 rogue cars with look-aheads on screen (seeds 0-9: 1.2 to 5.3)
 
 
 class _KeepOne:
@@ -913,8 +914,8 @@ def save_png(rgb: np.ndarray, path: str | os.PathLike[str]) -> Path:
 
 
 def run_demo(out: str | os.PathLike[str] = "videos/demo.mp4", progress: bool = False) -> RenderResult:
-    """The packaged demo: 20 s of rogue traffic (from 3 s in), seed 0, default weights, camera on the ego."""
-    return render_video(out, seconds=20.0, seed=0, start=DEMO_START, progress=progress)
+    """The packaged demo: 20 s of rogue traffic (from 3 s in), seed 3, default weights, camera on the ego."""
+    return render_video(out, seconds=20.0, seed=DEMO_SEED, start=DEMO_START, progress=progress)
 
 
 def format_rmse_table(result: RenderResult) -> str:

@@ -10,7 +10,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "demo",
         help="20 s of rogue traffic with live MNN predictions -> videos/demo.mp4",
-        description="Run 20 s of rogue-highway-v0 traffic (seed 0, from 3 s in, once the predictor has its "
+        description="Run 20 s of rogue-highway-v0 traffic (seed 3, from 3 s in, once the predictor has its "
                     "history) with the packaged default MNN weights predicting every rogue vehicle's next "
                     "5 s, write the video and print the live RMSE.",
     )
