@@ -4,9 +4,10 @@
 
 Simulates the scenario once (with the online MNN predictor) and records the frames, then times,
 on those same frames: highway-env's stock `env.render()` (rgb_array, for reference), our frame
-without overlays, with overlays and HUD, the same with point-by-point `pos2pix` conversion of the
-overlay points instead of the vectorised one, and with overlays plus H.264 encoding (background
-ffmpeg, file closed). Simulation time is not included in any figure.
+without overlays, with overlays and HUD (camera on the ego; and zoomed out so that every rogue
+vehicle's overlays are drawn), the same plus a point-by-point `pos2pix` conversion of the overlay
+points (what the vectorised conversion saves), and with overlays plus H.264 encoding (background
+ffmpeg, until the file is closed). Simulation time is not included in any figure.
 """
 
 from __future__ import annotations
@@ -53,8 +54,8 @@ def main() -> int:
     centres = [camera.centre(f) for f in frames]
     rogue = [int(np.count_nonzero(f.kinds == 1)) for f in frames]
     preds = [int(f.pred_ids.size) for f in frames]
-    print(f"scenario: {len(frames[0].ids)} vehicles, {np.mean(rogue):.0f} rogue, {np.mean(preds):.0f} with "
-          f"look-aheads per frame on average; {len(frames)} frames {width}x{height}; "
+    print(f"scenario: {len(frames[0].ids)} vehicles, {np.mean(rogue):.0f} rogue ({np.mean(preds):.0f} with "
+          f"look-aheads) per frame on average; {len(frames)} frames {width}x{height}; "
           f"simulation {len(recording.frames) / sim:.0f} steps/s (not counted below)")
 
     def bench(label: str, fn, reps: int = 1) -> None:  # type: ignore[no-untyped-def]
@@ -79,6 +80,13 @@ def main() -> int:
     full = FrameRenderer(recording.road, RenderSettings(width=width, height=height), rogue_color=recording.rogue_color)
     bench("render + overlays + HUD", lambda k: full.draw(frames[k], centres[k], actual[k], "actual"))
 
+    # Worst case for the overlays: zoomed out to 1 px/m, the whole traffic stretch and every rogue
+    # vehicle's look-ahead and actual track are in view.
+    wide = FrameRenderer(recording.road, RenderSettings(width=width, height=height, scaling=1.0),
+                         rogue_color=recording.rogue_color)
+    visible = np.mean([len(f.pred_ids) for f in frames])
+    bench(f"  (zoomed out: all {visible:.0f} look-aheads in view)", lambda k: wide.draw(frames[k], centres[k], actual[k]))
+
     def pointwise(k: int) -> None:
         # The overlays' world->pixel conversion done one point at a time with highway-env's pos2pix.
         full.draw(frames[k], centres[k], actual[k], "actual")
@@ -86,7 +94,7 @@ def main() -> int:
         for pts in [*actual[k].values(), *frames[k].pred_positions]:
             [surf.pos2pix(x, y) for x, y in pts]
 
-    bench("  (+ the same points through pos2pix, each)", pointwise)
+    bench("  (+ the overlay points through pos2pix, 1 by 1)", pointwise)
 
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mp4")
