@@ -59,7 +59,7 @@ class RenderSettings:
         if not (16 <= self.width <= 7680 and 16 <= self.height <= 4320):
             raise RoguesimError(f"frame size {self.width}x{self.height}: width must be 16..7680, height 16..4320")
         if not (0.2 <= self.scaling <= 100.0):
-            raise RoguesimError(f"scaling {self.scaling}: must be 0.2..100 pixels per metre")
+            raise RoguesimError(f"zoom {self.scaling}: must be 0.2..100 pixels per metre")
 
 
 @dataclass
@@ -610,9 +610,9 @@ class RenderResult:
     width: int
     height: int
     mode: str  # "future" (actual future known) or "live" (actual past)
-    simulate_seconds: float
-    draw_seconds: float  # drawing and encoding, after the simulation (future mode) or interleaved
-    simulated_seconds: float  # the clip plus, in future mode, the 5 s after it
+    simulate_seconds: float  # stepping the env (with the online predictor) and recording frames
+    draw_seconds: float  # drawing frames and encoding them (the encoder's tail included)
+    simulated_seconds: float  # env time at the end: start + clip (+ the 5 s after it, future mode)
     accuracy: dict  # envs.online accuracy at the end of the simulation: horizons, mnn, cv, count
     accuracy_table: str  # the same, as the online predictor prints it
 

@@ -42,13 +42,9 @@ def run(args: argparse.Namespace) -> int:
         size=parse_size(args.size), scaling=args.zoom, live=args.live, gif=args.gif,
         progress=not args.no_progress, start=args.start, still=args.still,
     )
-    if result.mode == "live":
-        timing = f"simulated, drawn and encoded in {result.draw_seconds:.1f} s"
-    else:
-        timing = (f"simulated in {result.simulate_seconds:.1f} s, drawn and encoded in {result.draw_seconds:.1f} s "
-                  f"({result.frames / max(result.draw_seconds, 1e-9):.0f} frames/s)")
     print(f"{result.path}: {result.frames} frames, {result.width}x{result.height}, {result.fps:g} fps "
-          f"({result.mode} mode); {timing}")
+          f"({result.mode} mode); simulated in {result.simulate_seconds:.1f} s, drawn and encoded in "
+          f"{result.draw_seconds:.1f} s ({result.frames / max(result.draw_seconds, 1e-9):.0f} frames/s)")
     if args.still:
         print(f"{args.still}: middle frame (PNG)")
     print(format_rmse_table(result))
