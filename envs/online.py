@@ -60,6 +60,8 @@ HORIZONS_S = (1.0, 2.0, 3.0, 4.0, 5.0)
 BACKENDS = ("numba", "numpy")
 # Observation grids and weight rates are compared with this relative tolerance (0.05 s vs 1/20).
 _RATE_TOL = 1e-6
+# "No prediction parked here": far below any step number minus a horizon.
+_NEVER = np.iinfo(np.int64).min
 
 
 def default_prediction_config() -> dict:
@@ -154,54 +156,61 @@ def _rollout_kernel(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, scal
     Same arithmetic as predictor.mnn_rollout (checked equal in tests/test_online.py) on the
     documented state row [n_i, v_i, n_h, v_h, n_L, v_L] (normalised units), but one compiled loop:
     the NumPy version pays ~10 us of call overhead per step, 1 ms for 20 vehicles x 100 steps.
+    Vehicles are the innermost loop (state transposed to (D, n)) so the linear parts vectorise.
     out: (n, steps + 1, 2); out[:, 0] = origin.
     """
     n = state.shape[0]
     H = W_i.shape[1]
     steps = out.shape[1] - 1
-    ni = np.empty(2)
-    vi = np.empty(2)
-    nh = np.empty(H)
-    vh = np.empty(H)
-    nl = np.empty(2)
-    vl = np.empty(2)
-    mh = np.empty(H)
+    S = state.T.copy()  # (D, n): a working copy, the caller's state is never written
+    ni, vi = S[0:2], S[2:4]
+    nh, vh = S[4:4 + H], S[4 + H:4 + 2 * H]
+    nl, vl = S[4 + 2 * H:6 + 2 * H], S[6 + 2 * H:8 + 2 * H]
+    px = origin[:, 0].copy()
+    py = origin[:, 1].copy()
     for r in range(n):
-        for c in range(2):
-            ni[c] = state[r, c]
-            vi[c] = state[r, 2 + c]
-            nl[c] = state[r, 4 + 2 * H + c]
-            vl[c] = state[r, 6 + 2 * H + c]
-        for j in range(H):
-            nh[j] = state[r, 4 + j]
-            vh[j] = state[r, 4 + H + j]
-        px = origin[r, 0]
-        py = origin[r, 1]
-        out[r, 0, 0] = px
-        out[r, 0, 1] = py
-        for k in range(steps):
-            if k > 0:
-                # One forward step with the last output as input (the parallel model).
-                for c in range(2):
-                    vi[c] = alpha_i[c] * ni[c] + (1.0 - alpha_i[c]) * vi[c]
-                    vl[c] = alpha_L[c] * nl[c] + (1.0 - alpha_L[c]) * vl[c]
-                    ni[c] = nl[c]
+        out[r, 0, 0] = px[r]
+        out[r, 0, 1] = py[r]
+    for k in range(steps):
+        if k > 0:
+            # One forward step with the last output as input (the parallel model).
+            for c in range(2):
+                ai, al = alpha_i[c], alpha_L[c]
+                for r in range(n):
+                    vi[c, r] = ai * ni[c, r] + (1.0 - ai) * vi[c, r]
+                    vl[c, r] = al * nl[c, r] + (1.0 - al) * vl[c, r]
+                    ni[c, r] = nl[c, r]
+            for j in range(H):
+                ah = alpha_h[j]
+                w0, w1, f0, f1 = W_i[0, j], W_i[1, j], F_i[0, j], F_i[1, j]
+                for r in range(n):
+                    vh[j, r] = ah * nh[j, r] + (1.0 - ah) * vh[j, r]
+                    z = (w0 * ni[0, r] + w1 * ni[1, r] + f0 * vi[0, r] + f1 * vi[1, r]) / a
+                    # tanh(z) = expm1(2z) / (expm1(2z) + 2): within an ulp of math.tanh at half
+                    # its cost (the tanh calls are most of the kernel's time); saturated beyond
+                    # |z| = 20, where tanh is 1 to double precision.
+                    if z > 20.0:
+                        nh[j, r] = a
+                    elif z < -20.0:
+                        nh[j, r] = -a
+                    else:
+                        e = math.expm1(2.0 * z)
+                        nh[j, r] = a * (e / (e + 2.0))
+            for c in range(2):
+                b = beta[c]
+                for r in range(n):
+                    nl[c, r] = b * vl[c, r]
                 for j in range(H):
-                    vh[j] = alpha_h[j] * nh[j] + (1.0 - alpha_h[j]) * vh[j]
-                    mh[j] = W_i[0, j] * ni[0] + W_i[1, j] * ni[1] + F_i[0, j] * vi[0] + F_i[1, j] * vi[1]
-                for j in range(H):
-                    nh[j] = a * math.tanh(mh[j] / a)
-                for c in range(2):
-                    acc = beta[c] * vl[c]
-                    for j in range(H):
-                        acc += W_h[j, c] * nh[j] + F_h[j, c] * vh[j]
-                    nl[c] = acc
-            # Element k of the roll-out is the current output n_L: the next difference.
-            px += nl[0] * scale[0]
-            py += nl[1] * scale[1]
-            out[r, k + 1, 0] = px
-            out[r, k + 1, 1] = py
-
+                    wh, fh = W_h[j, c], F_h[j, c]
+                    for r in range(n):
+                        nl[c, r] += wh * nh[j, r] + fh * vh[j, r]
+        # Element k of the roll-out is the current output n_L: the next difference.
+        s0, s1 = scale[0], scale[1]
+        for r in range(n):
+            px[r] += nl[0, r] * s0
+            py[r] += nl[1, r] * s1
+            out[r, k + 1, 0] = px[r]
+            out[r, k + 1, 1] = py[r]
 
 def rollout_positions(params: MNNParams, state: MNNState, origin: np.ndarray, steps: int,
                       backend: str = "numba") -> np.ndarray:
@@ -332,16 +341,15 @@ class OnlinePredictor:
         grow("_pos_hist", (hist, 2), 0.0, np.float64)
         grow("_age", (), 0, np.int64)
         grow("_slot_id", (), -1, np.int64)
-        grow("_issued", (R,), -1, np.int64)
-        grow("_pend_mnn", (R, J, 2), 0.0, np.float64)
-        grow("_pend_cv", (R, J, 2), 0.0, np.float64)
+        grow("_issued", (R,), _NEVER, np.int64)
+        grow("_pending", (R, J, 2, 2), 0.0, np.float64)  # (ring, horizon, [MNN, CV], xy)
         self._free = sorted(set(getattr(self, "_free", [])) | set(range(old, capacity)))
         self._capacity = capacity
 
     def reset(self, env: Any = None) -> None:
         """Forget every vehicle and the running accuracy; with `env`, observe its first positions."""
         self._slot_id[:] = -1
-        self._issued[:] = -1
+        self._issued[:] = _NEVER
         self._state[:] = 0.0
         self._age[:] = 0
         self._free = list(range(self._capacity))
@@ -350,9 +358,9 @@ class OnlinePredictor:
         self._last_rows = np.zeros(0, dtype=np.int64)
         self._step = -1
         J = len(self.horizons_s)
-        self._sse_mnn = np.zeros(J)
-        self._sse_cv = np.zeros(J)
+        self._sse = np.zeros((J, 2))  # squared errors summed per horizon, [MNN, CV]
         self._count = np.zeros(J, dtype=np.int64)
+        self._horizon_index = np.arange(J)
         empty = np.zeros(0, dtype=np.int64)
         self.current = Predictions(0.0, empty, np.zeros(0, bool), np.zeros((0, 2)),
                                    np.zeros((0, self.n_out, 2)), self.offsets)
@@ -429,7 +437,7 @@ class OnlinePredictor:
         self._slot_id[slot] = -1
         self._state[slot] = 0.0  # params.new_state: the settled all-zero memory state
         self._age[slot] = 0
-        self._issued[slot] = -1
+        self._issued[slot] = _NEVER
         self._free.append(slot)
         self._free.sort()
 
@@ -473,25 +481,26 @@ class OnlinePredictor:
         hist = self.phases + 1
         velocity = positions - self._pos_hist[rows, (age - 1) % hist]  # last difference, per step
         h = self._h_steps
-        self._pend_mnn[rows, slot] = pred[:, h - 1]
-        self._pend_cv[rows, slot] = positions[:, None, :] + h[None, :, None] * velocity[:, None, :]
+        parked = np.empty((len(rows), len(h), 2, 2))
+        parked[:, :, 0] = pred[:, h - 1]
+        parked[:, :, 1] = positions[:, None, :] + h[None, :, None] * velocity[:, None, :]
+        self._pending[rows, slot] = parked
         self._issued[rows, slot] = self._step
 
     def _score(self, rows: np.ndarray, positions: np.ndarray) -> None:
         """Compare every prediction whose horizon ends now with where its vehicle is."""
         issued_at = self._step - self._h_steps  # (J,)
         ring = issued_at % self._ring
-        valid = (self._issued[rows][:, ring] == issued_at[None, :]) & (issued_at >= 0)[None, :]  # (n, J)
+        valid = self._issued[rows[:, None], ring[None, :]] == issued_at[None, :]  # (n, J)
         if not valid.any():
             return
-        r, j = np.nonzero(valid)
-        truth = positions[r]
-        e_mnn = self._pend_mnn[rows[r], ring[j], j] - truth
-        e_cv = self._pend_cv[rows[r], ring[j], j] - truth
-        J = len(self.horizons_s)
-        self._sse_mnn += np.bincount(j, weights=np.einsum("ij,ij->i", e_mnn, e_mnn), minlength=J)
-        self._sse_cv += np.bincount(j, weights=np.einsum("ij,ij->i", e_cv, e_cv), minlength=J)
-        self._count += np.bincount(j, minlength=J)
+        # Dense over (vehicle, horizon): a few hundred elements, cheaper than gathering the valid ones.
+        err = self._pending[rows[:, None], ring[None, :], self._horizon_index[None, :]]  # (n, J, 2, 2)
+        err -= positions[:, None, None, :]
+        sq = np.einsum("njmc,njmc->njm", err, err)
+        sq *= valid[:, :, None]
+        self._sse += sq.sum(axis=0)
+        self._count += valid.sum(axis=0)
 
     def accuracy(self) -> dict:
         """Running RMSE [m] per horizon since reset: MNN and constant velocity on the same predictions.
@@ -502,7 +511,7 @@ class OnlinePredictor:
         def rmse(sse: np.ndarray) -> list:
             return [float(np.sqrt(e / c)) if c else None for e, c in zip(sse.tolist(), self._count.tolist())]
 
-        return {"horizons": list(self.horizons_s), "mnn": rmse(self._sse_mnn), "cv": rmse(self._sse_cv),
+        return {"horizons": list(self.horizons_s), "mnn": rmse(self._sse[:, 0]), "cv": rmse(self._sse[:, 1]),
                 "count": self._count.tolist()}
 
     def rmse(self) -> dict[float, float]:
@@ -551,7 +560,7 @@ class OnlinePredictor:
 
     def nbytes(self) -> int:
         """Bytes held by the per-vehicle arrays (bounded: independent of how long the run is)."""
-        names = ("_state", "_pos_hist", "_age", "_slot_id", "_issued", "_pend_mnn", "_pend_cv")
+        names = ("_state", "_pos_hist", "_age", "_slot_id", "_issued", "_pending")
         return int(sum(getattr(self, n).nbytes for n in names))
 
     def running_state(self, vehicle_id: int) -> np.ndarray:

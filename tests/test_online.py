@@ -49,12 +49,13 @@ def run(pred: OnlinePredictor, paths: dict[int, np.ndarray], dt: float, steps: i
     return out
 
 
-def test_compiled_rollout_equals_predictor_rollout_and_leaves_state() -> None:
-    params = memory_params()
+@pytest.mark.parametrize("a, spread", [(4.0, 1.0), (0.05, 30.0)])  # 2nd: the hidden tanh saturates
+def test_compiled_rollout_equals_predictor_rollout_and_leaves_state(a: float, spread: float) -> None:
+    params = memory_params().replace(a=a)
     state = params.new_state(7)
     rng = np.random.default_rng(0)
     for _ in range(40):
-        mnn_step(params, state, rng.normal(size=(7, 2)) + [1.5, 0.0])
+        mnn_step(params, state, spread * rng.normal(size=(7, 2)) + [1.5, 0.0])
     before = state.data.copy()
     origin = rng.normal(size=(7, 2)) * 100
     fast = rollout_positions(params, state, origin, 100, "numba")
