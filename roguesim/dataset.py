@@ -407,7 +407,7 @@ def _first_bad_row(mask: np.ndarray) -> int:
 def _read_parquet(path: Path) -> pa.Table:
     try:
         table = pq.read_table(path)
-    except (pa.ArrowInvalid, pa.ArrowException, OSError) as exc:
+    except (pa.ArrowException, OSError) as exc:
         raise RoguesimError(f"{path}: not a readable Parquet file ({_short(exc)})") from None
     missing = [name for name in COLUMN_NAMES if name not in table.column_names]
     if missing:
