@@ -27,10 +27,13 @@ difference, `params.warmup` presentations, as in training), an id that leaves th
 slot, and a recycled vehicle has a new id, so states never mix. A vehicle is *ready* once it has
 `history` seconds of observations, counted as predictor.windows counts a window's history (3 s =
 60 positions at 20 Hz, 30 at 10 Hz): at that moment its look-ahead equals the weights' own
-offline forecast (`mnn_forecast`) from those positions, see tests/test_online.py. Before that it is tracked and
-its state runs, but it has no look-ahead: `ready` is False and its rows of `positions` hold its
-current position at every offset (a placeholder that stays inside the scene; always use `ready`).
-No NaN is ever reported, so infos compare equal under gymnasium's determinism checks.
+offline forecast (`mnn_forecast`) from those positions (tests/test_online.py). Before that it is
+tracked and its state runs, but it has no look-ahead: `ready` is False and its rows of `positions`
+hold its current position at every offset (a placeholder that stays inside the scene; always use
+`ready`). No NaN is ever reported, so infos compare equal under gymnasium's determinism checks.
+After readiness the memory keeps running (the deployment the paper describes): it is not
+restarted per 3 s window as in the offline evaluation, so later look-aheads depend on everything
+the vehicle did since it was first seen.
 
 Live accuracy: every ready vehicle's look-ahead at 1..5 s (and a constant-velocity prediction on
 the same vehicle, from the last observed difference) waits in a ring buffer until its horizon has
@@ -150,7 +153,8 @@ def _numba_kernel() -> Callable:
     return _NUMBA_KERNEL
 
 
-def _rollout_kernel(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, scale, state, origin, out):  # type: ignore[no-untyped-def]
+def _rollout_kernel(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, scale,  # type: ignore[no-untyped-def]
+                    state, origin, out):
     """Roll-out of mnn.md's forward pass with outputs fed back, summed into positions.
 
     Same arithmetic as predictor.mnn_rollout (checked equal in tests/test_online.py) on the

@@ -72,7 +72,8 @@ class RoguePredictionObservation(gym.ObservationWrapper, gym.utils.RecordConstru
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ConfigError(f"wrapper argument {name} = {value!r}: expected an integer >= 1")
         for name, value in (("interval", interval), ("max_distance", max_distance)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0 \
+                    or not np.isfinite(value):
                 raise ConfigError(f"wrapper argument {name} = {value!r}: expected a positive number")
         if not isinstance(flatten, bool):
             raise ConfigError(f"wrapper argument flatten = {flatten!r}: expected true or false")

@@ -230,7 +230,7 @@ def test_prediction_settings_and_errors(tmp_path: Path, monkeypatch: pytest.Monk
     assert prediction_settings({"enabled": False}) is None
     s = prediction_settings({"weights": "ngsim"})
     assert s["enabled"] and s["horizon"] == 5.0 and s["history"] == 3.0
-    with pytest.raises(ConfigError, match=r"unknown config key 'prediction.horizn'; did you mean 'prediction.horizon'"):
+    with pytest.raises(ConfigError, match=r"key 'prediction.horizn'; did you mean 'prediction.horizon'"):
         prediction_settings({"horizn": 5})
     with pytest.raises(ConfigError, match="prediction.history"):
         prediction_settings({"history": -1})
