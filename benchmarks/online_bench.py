@@ -78,7 +78,7 @@ def main() -> None:
     base = best["off"]
     print(f"rogue-highway-v0 (fast road), 80 normal + 20 rogue vehicles + ego, 20 Hz, seed {args.seed}; "
           f"weights {args.weights!r} (dt {params.dt:g} s); best of {args.repeats} x {args.steps} steps")
-    print(f"{'variant':<34} {'ms/step':>8} {'vs off':>8} {'added':>8}")
+    print(f"{'variant':<38} {'ms/step':>8} {'vs off':>8} {'added':>8}")
     labels = {
         "off": "no prediction",
         "own rate": f"prediction, weights at {1 / params.dt:g} Hz",
@@ -87,7 +87,7 @@ def main() -> None:
         "20 Hz, numpy roll-out": "  with the NumPy roll-out",
     }
     for v in variants:
-        print(f"{labels[v]:<34} {best[v]:8.3f} {best[v] / base:7.2f}x {100 * (best[v] / base - 1):+7.1f}%")
+        print(f"{labels[v]:<38} {best[v]:8.3f} {best[v] / base:7.2f}x {100 * (best[v] / base - 1):+7.1f}%")
 
 
 if __name__ == "__main__":
