@@ -72,9 +72,12 @@ class KalmanNoise:
     r: tuple[float, float]
 
 
-# Chosen on the NGSIM dev training vehicles (grid over q and r, best mean RMSE over 1..5 s).
-KALMAN_CV_NOISE = KalmanNoise(q=(1.0, 0.1), r=(0.3, 0.1))
-KALMAN_CA_NOISE = KalmanNoise(q=(0.3, 0.03), r=(0.3, 0.1))
+# Chosen on the training vehicles of the NGSIM dev sample's default split (seed 0, 20 % held
+# out): per axis, the (q, r) of a grid q in 1e-4..1e3, r in 1e-3..10 with the lowest mean RMSE
+# over 1..5 s. Along the road the best CV filter trusts the measurements (it is then the
+# last-step CV); across it, it smooths (only q / r^2 matters in steady state).
+KALMAN_CV_NOISE = KalmanNoise(q=(100.0, 10.0), r=(0.1, 1.0))
+KALMAN_CA_NOISE = KalmanNoise(q=(0.03, 0.03), r=(0.1, 0.1))
 
 
 def _kalman_model(order: int, dt: float, q: float) -> tuple[np.ndarray, np.ndarray]:

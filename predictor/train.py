@@ -36,14 +36,14 @@ class TrainSettings:
     """Every knob of the learning rule; the defaults are the measured choices (see the README)."""
 
     hidden: int = 6
-    eta: float = 1e-3  # weight learning rate (paper: 4e-6 on raw metres)
-    eta_mem: float = 1e-3  # memory-coefficient learning rate eta' (paper: 4e-6)
-    epochs: int = 200  # passes over each track (paper: 100,000)
+    eta: float = 3e-5  # weight learning rate (paper: 4e-6 on raw metres)
+    eta_mem: float = 0.1  # memory-coefficient learning rate eta' (paper: 4e-6, = eta)
+    epochs: int = 1000  # passes over each track (paper: 100,000)
     schedule: str = "interleaved"  # or "paper" (vehicles outermost)
-    normalise: str = "common"  # "off" (paper), "common" (one RMS scale), "axis" (per-axis RMS)
+    normalise: str = "axis"  # "off" (paper), "common" (one RMS scale), "axis" (per-axis RMS)
     activation_range: float | None = None  # a in normalised units; None -> factor * max |u|
-    activation_factor: float = 2.0  # a = factor * largest |normalised difference| in training
-    hidden_error: str = "normalised"  # or "metric": weight errors into the hidden layer by scale^2
+    activation_factor: float = 10.0  # a = factor * largest |normalised difference| in training
+    hidden_error: str = "metric"  # "normalised" (paper) or "metric": hidden layer sees metres
     warmup: int = 10  # forward-only presentations of a track's first difference
     init_scale: float = 0.1  # initial weights ~ U(-init_scale, init_scale); memories start at 0
     seed: int = 0
@@ -181,6 +181,9 @@ def train_mnn(tracks: Sequence[Track], settings: TrainSettings | None = None, *,
     per_epoch = int(np.sum(data.lengths - 1))
     total = per_epoch * settings.epochs
     hidden_weight = hidden_error_weights(data.scale, settings.hidden_error)
+    # Compile (numba, first use in this process) before the clock and the bar start.
+    fn(*[arr.copy() for arr in arrays], params.a, data.x, data.starts, data.lengths,
+       np.zeros(0, dtype=np.int64), 0, 0.0, 0.0, hidden_weight, np.zeros(2))
     bar = _progress_bar(total, progress)
     sse = np.zeros(2)
     done, started = 0, time.perf_counter()

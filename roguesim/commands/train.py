@@ -15,7 +15,7 @@ NGSIM_MIN_DURATION = 0.0
 
 def add_parser(subparsers) -> None:
     """Register `train` and its options."""
-    from predictor.train import NORMALISATIONS, SCHEDULES, TrainSettings
+    from predictor.train import HIDDEN_ERRORS, NORMALISATIONS, SCHEDULES, TrainSettings
 
     d = TrainSettings()
     p = subparsers.add_parser(
@@ -45,6 +45,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--hidden", type=int, default=d.hidden, help=f"hidden neurons ({d.hidden})")
     p.add_argument("--normalise", choices=NORMALISATIONS, default=d.normalise,
                    help=f"input scaling: off (paper), common or per-axis RMS ({d.normalise})")
+    p.add_argument("--hidden-error", choices=HIDDEN_ERRORS, default=d.hidden_error,
+                   help="error propagated into the hidden layer: normalised (paper) or metric "
+                        f"(weighted to metres; matters with per-axis scaling) ({d.hidden_error})")
     p.add_argument("--activation-factor", type=float, default=d.activation_factor,
                    help="tanh range a = factor x largest |normalised difference| "
                         f"({d.activation_factor:g})")
@@ -93,7 +96,7 @@ def run(args: argparse.Namespace) -> int:
 
     settings = TrainSettings(
         hidden=args.hidden, eta=args.eta, eta_mem=args.eta_mem, epochs=args.epochs,
-        schedule=args.schedule, normalise=args.normalise,
+        schedule=args.schedule, normalise=args.normalise, hidden_error=args.hidden_error,
         activation_range=args.activation_range, activation_factor=args.activation_factor,
         warmup=args.warmup, init_scale=args.init_scale, seed=args.seed, backend=args.backend,
     )
