@@ -4,4 +4,5 @@ import sys
 
 from roguesim.cli import main
 
-sys.exit(main())
+if __name__ == "__main__":  # spawn-started worker processes re-import this module
+    sys.exit(main())
