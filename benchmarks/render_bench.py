@@ -94,20 +94,33 @@ def main() -> int:
         for pts in [*actual[k].values(), *frames[k].pred_positions]:
             [surf.pos2pix(x, y) for x, y in pts]
 
-    bench("  (+ the overlay points through pos2pix, 1 by 1)", pointwise)
+    bench("  (+ overlay points through pos2pix, 1 by 1)", pointwise)
 
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mp4")
+        cpu0 = cpu_seconds()
         t0 = time.perf_counter()
         with VideoWriter(path, width, height, fps=recording.fps, pixel_format=full.pixel_format) as writer:
             for k in range(len(frames)):
-                writer.write(full.draw(frames[k], centres[k], actual[k], "actual"))
+                writer.write(full.draw(frames[k], centres[k], actual[k], "actual", k))
         dt = (time.perf_counter() - t0) / len(frames)
+        cpu = (cpu_seconds() - cpu0) / len(frames)
         size = os.path.getsize(path)
     print(f"{'render + overlays + HUD + H.264 encode':<44s} {1 / dt:8.0f} frames/s  {dt * 1e3:6.2f} ms/frame"
           f"  ({size / 1e3 / (len(frames) / recording.fps):.0f} kB per second of video)")
+    # CPU time of this process and ffmpeg together: what the frames cost whatever else is running.
+    print(f"{'  CPU time, Python + ffmpeg, per frame':<44s} {'':8s}           {cpu * 1e3:6.2f} ms/frame"
+          f"  (os.cpu_count() = {os.cpu_count()}, load average {os.getloadavg()[0]:.1f})")
     env.close()
     return 0
+
+
+def cpu_seconds() -> float:
+    """User + system CPU seconds of this process and its finished children (ffmpeg)."""
+    import resource
+
+    own, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + kids.ru_utime + kids.ru_stime
 
 
 def recording_horizon(env) -> int:  # type: ignore[no-untyped-def]
