@@ -101,3 +101,13 @@ def test_closing_without_frames_is_an_error(tmp_path):
 def test_video_format_from_extension():
     assert video_format("x/demo.MP4") == "mp4"
     assert video_format("demo.gif") == "gif"
+
+
+def test_encoder_failure_is_reported_and_leaves_nothing(tmp_path):
+    writer = VideoWriter(tmp_path / "clip.mp4", W, H, preset="no-such-preset")  # ffmpeg refuses it
+    with pytest.raises(RoguesimError, match="ffmpeg"):
+        for img in frames(40):  # the pipe breaks once ffmpeg has exited
+            writer.write(img)
+        writer.close()
+    writer.abort()
+    assert not list(tmp_path.iterdir())
