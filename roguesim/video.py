@@ -145,9 +145,10 @@ class VideoWriter:
         self.frames_written += 1
 
     def _ffmpeg_message(self) -> str:
+        """ffmpeg's first complaint: the cause (the lines after it are consequences)."""
         self._log.seek(0)
         text = self._log.read().decode(errors="replace").strip().splitlines()
-        return text[-1] if text else "no message"
+        return text[0] if text else "no message"
 
     def close(self) -> Path:
         """Finish encoding and move the file into place; returns its path."""

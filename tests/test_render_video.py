@@ -105,7 +105,7 @@ def test_video_format_from_extension():
 
 def test_encoder_failure_is_reported_and_leaves_nothing(tmp_path):
     writer = VideoWriter(tmp_path / "clip.mp4", W, H, preset="no-such-preset")  # ffmpeg refuses it
-    with pytest.raises(RoguesimError, match="ffmpeg"):
+    with pytest.raises(RoguesimError, match="ffmpeg.*preset"):
         for img in frames(40):  # the pipe breaks once ffmpeg has exited
             writer.write(img)
         writer.close()
