@@ -1,6 +1,6 @@
 """Steps per second of rogue-highway-v0: stock highway-env classes vs the fast road, and fast-path scaling.
 
-    /work/venv/bin/python benchmarks/env_bench.py [--stock-steps 200] [--fast-steps 600] [--repeats 2]
+    /work/venv/bin/python benchmarks/env_bench.py [--stock-steps 200] [--fast-steps 600] [--repeats 3]
 
 Both variants run the same scenario and seed (ego on autopilot, Kinematics observation computed every
 step), interleaved and repeated; the best run of each is reported, which is the least disturbed by
@@ -12,6 +12,8 @@ from __future__ import annotations
 
 import argparse
 import time
+
+import numpy as np
 
 import envs
 
@@ -29,43 +31,58 @@ def _config(n_vehicles: int, fast: bool) -> dict:
     }
 
 
-def steps_per_second(config: dict, steps: int, seed: int = 0, warmup: int = 20) -> float:
-    """CPU-time (this process) env.step() rate over `steps` steps after `warmup` untimed ones."""
+def steps_per_second(config: dict, steps: int, seed: int = 0, warmup: int = 20, checkpoint: int | None = None):
+    """CPU-time (this process) env.step() rate over `steps` steps after `warmup` untimed ones, and the
+    traffic snapshot after `checkpoint` steps in all (None: not taken)."""
     env = envs.RogueHighwayEnv(config=config)
     env.reset(seed=seed)
+    snapshot = None
     for _ in range(warmup):
         env.step(1)
     start = time.process_time()
-    for _ in range(steps):
+    for k in range(warmup, warmup + steps):
         env.step(1)
+        if k + 1 == checkpoint:
+            pause = time.process_time()
+            snapshot = envs.traffic_snapshot(env)
+            start += time.process_time() - pause
     elapsed = time.process_time() - start
     env.close()
-    return steps / elapsed
+    return steps / elapsed, snapshot
+
+
+def _same(a, b) -> bool:
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in ("vehicle_id", "x", "y", "speed", "lane", "crashed"))
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--stock-steps", type=int, default=200)
     parser.add_argument("--fast-steps", type=int, default=600)
-    parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    stock, fast = [], []
+    stock, fast, same = [], [], True
+    checkpoint = 20 + args.stock_steps
     for _ in range(args.repeats):
-        stock.append(steps_per_second(_config(100, False), args.stock_steps, args.seed))
-        fast.append(steps_per_second(_config(100, True), args.fast_steps, args.seed))
+        rate, a = steps_per_second(_config(100, False), args.stock_steps, args.seed, checkpoint=checkpoint)
+        stock.append(rate)
+        rate, b = steps_per_second(_config(100, True), args.fast_steps, args.seed, checkpoint=checkpoint)
+        fast.append(rate)
+        same = same and _same(a, b)
     s, f = max(stock), max(fast)
     print("rogue-highway-v0, 100 vehicles (80 normal + 20 rogue) + ego, 20 Hz, seed", args.seed)
     print(f"{'variant':<8} {'steps/s':>9} {'x real time':>12}")
     print(f"{'stock':<8} {s:9.1f} {s / 20:12.1f}")
     print(f"{'fast':<8} {f:9.1f} {f / 20:12.1f}")
     print(f"speed-up: {f / s:.1f}x (best of {args.repeats} interleaved runs each)")
+    print(f"every vehicle identical after {checkpoint} steps (ids, x, y, speed, lane, crashed): {'yes' if same else 'NO'}")
     print()
     print("fast path, same density, 20% rogue")
     print(f"{'vehicles':>8} {'steps/s':>9} {'us/vehicle-step':>16}")
     for n in (20, 50, 100, 200):
-        rate = max(steps_per_second(_config(n, True), args.fast_steps, args.seed) for _ in range(args.repeats))
+        rate = max(steps_per_second(_config(n, True), args.fast_steps, args.seed)[0] for _ in range(args.repeats))
         print(f"{n:8d} {rate:9.1f} {1e6 / rate / (n + 1):16.1f}")
 
 

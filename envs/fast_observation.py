@@ -33,30 +33,30 @@ class FastKinematicObservation(KinematicObservation):
         if not self._covered():
             return super().observe()
         observer = self.observer_vehicle
-        road = self.env.road
+        vehicles = self.env.road.vehicles
         # Road.close_objects_to: within PERCEPTION_DISTANCE, ahead unless see_behind, sorted by |lane distance|.
-        candidates = [v for v in road.vehicles if v is not observer]
-        rows = self._table([observer] + candidates)
-        ego, others = rows[0], rows[1:]
-        if len(candidates):
-            delta = others[:, 0:2] - ego[0:2]
-            dist = np.sqrt(np.vecdot(delta, delta))  # == np.linalg.norm row by row (fused dot)
-            lane = observer.lane
-            lane_dist = (others[:, 0] - lane.sx) - (ego[0] - lane.sx)
-            ahead = -2 * observer.LENGTH < lane_dist
-            keep = dist < self.env.PERCEPTION_DISTANCE
-            if not self.see_behind:
-                keep &= ahead
-            idx = np.flatnonzero(keep)
-            if self.order == "sorted":
-                idx = idx[np.argsort(np.abs(lane_dist[idx]), kind="stable")]
-            idx = idx[: self.vehicles_count - 1]
-            others = others[idx]
-            if not self.absolute:
-                others[:, :4] -= ego[:4]
-            table = np.vstack([ego[None, :], others])
+        positions = np.array([v.position for v in vehicles], dtype=np.float64).reshape(len(vehicles), 2)
+        me = next((k for k, v in enumerate(vehicles) if v is observer), None)
+        if me is None:
+            origin = np.asarray(observer.position, dtype=np.float64)
+            others = np.arange(len(vehicles))
         else:
-            table = ego[None, :]
+            origin = positions[me]
+            others = np.delete(np.arange(len(vehicles)), me)
+        delta = positions[others] - origin
+        dist = np.sqrt(np.vecdot(delta, delta))  # == np.linalg.norm row by row (fused dot)
+        lane = observer.lane
+        lane_dist = (positions[others, 0] - lane.sx) - (origin[0] - lane.sx)
+        keep = dist < self.env.PERCEPTION_DISTANCE
+        if not self.see_behind:
+            keep &= -2 * observer.LENGTH < lane_dist
+        idx = np.flatnonzero(keep)
+        if self.order == "sorted":
+            idx = idx[np.argsort(np.abs(lane_dist[idx]), kind="stable")]
+        chosen = [vehicles[k] for k in others[idx[: self.vehicles_count - 1]]]
+        table = self._table([observer] + chosen)
+        if chosen and not self.absolute:
+            table[1:, :4] -= table[0, :4]
         columns = {
             "x": table[:, 0],
             "y": table[:, 1],
@@ -73,7 +73,7 @@ class FastKinematicObservation(KinematicObservation):
             obs[: table.shape[0], k] = 1.0 if feature == "presence" else columns[feature]
         if self.order == "shuffled":
             self.env.np_random.shuffle(obs[1:])
-        return obs.astype(self.space().dtype)
+        return obs.astype(np.float32)  # KinematicObservation.space() dtype (building the Box costs ~40 us)
 
     @staticmethod
     def _table(objects: list) -> np.ndarray:

@@ -232,11 +232,12 @@ class FastRoad(Road):
         n = len(others)
         if n_v == 0 or n < 2:
             return
-        state = np.array(
-            [(o.position[0], o.position[1], o.heading, o.speed, o.diagonal, o.LENGTH, o.WIDTH) for o in others],
-            dtype=np.float64,
-        )
-        x, y, h, v, diag, length, width = state.T
+        positions = np.array([o.position for o in others], dtype=np.float64).reshape(n, 2)
+        x, y = positions[:, 0], positions[:, 1]
+        h = np.fromiter((o.heading for o in others), dtype=np.float64, count=n)
+        v = np.fromiter((o.speed for o in others), dtype=np.float64, count=n)
+        shape = np.array([(o.diagonal, o.LENGTH, o.WIDTH) for o in others], dtype=np.float64).reshape(n, 3)
+        diag, length, width = shape.T
         # Broad phase: the stock circle test needs |d| <= (diag_a + diag_b) / 2 + speed_a * dt.
         reach = float(diag.max() + max(0.0, float(np.abs(v[:n_v]).max())) * dt + _MARGIN)
         order = np.argsort(x, kind="stable")

@@ -147,8 +147,9 @@ class FastIDMVehicle(IDMVehicle):
         if not projected:
             dv = ego_vehicle.speed - front_vehicle.speed
         elif ego_vehicle.heading == 0:
-            # direction (1, +-0): fma(dv1, +-0, dv0 * 1) == dv0 (dv0 == 0 gives +0 either way).
-            dv = ego_vehicle.velocity[0] - front_vehicle.velocity[0]
+            # direction (1, +-0): fma(dv1, +-0, dv0 * 1) == dv0 (dv0 == 0 gives +0 either way), and the
+            # ego's velocity[0] is speed * cos(0) == speed.
+            dv = ego_vehicle.speed - front_vehicle.velocity[0]
         else:
             dv = np.dot(ego_vehicle.velocity - front_vehicle.velocity, ego_vehicle.direction)
         return d0 + ego_vehicle.speed * tau + ego_vehicle.speed * dv / (2 * math.sqrt(ab))

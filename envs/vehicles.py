@@ -86,14 +86,14 @@ class ZigZagBehaviour(RogueBehaviour):
         lane_future_heading = target_lane.heading_at(lane_next_coords)
         offset, offset_rate = self.lateral_offset()
         lateral_speed_command = -self.KP_LATERAL * (lane_coords[1] - offset) + offset_rate
-        heading_command = np.arcsin(np.clip(lateral_speed_command / utils.not_zero(self.speed), -1, 1))
-        heading_ref = lane_future_heading + np.clip(heading_command, -np.pi / 4, np.pi / 4)
+        speed = utils.not_zero(self.speed)
+        # min(max(...)) for np.clip: this is the scenario's own controller, the same in both variants.
+        heading_command = np.arcsin(min(max(lateral_speed_command / speed, -1), 1))
+        heading_ref = lane_future_heading + min(max(heading_command, -np.pi / 4), np.pi / 4)
         heading_rate_command = self.KP_HEADING * utils.wrap_to_pi(heading_ref - self.heading)
-        slip_angle = np.arcsin(
-            np.clip(self.LENGTH / 2 / utils.not_zero(self.speed) * heading_rate_command, -1, 1)
-        )
+        slip_angle = np.arcsin(min(max(self.LENGTH / 2 / speed * heading_rate_command, -1), 1))
         steering_angle = np.arctan(2 * np.tan(slip_angle))
-        return float(np.clip(steering_angle, -self.MAX_STEERING_ANGLE, self.MAX_STEERING_ANGLE))
+        return float(min(max(steering_angle, -self.MAX_STEERING_ANGLE), self.MAX_STEERING_ANGLE))
 
 
 class CutInBehaviour(RogueBehaviour):

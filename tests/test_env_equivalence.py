@@ -20,23 +20,25 @@ def _episode(fast: bool, steps: int, seed: int, **config) -> tuple[list, list]:
 
 
 def test_fast_and_stock_trajectories_are_identical_for_400_steps():
-    """Default 100-vehicle scenario: positions, speeds, lanes and crash flags bit for bit."""
-    config = {"ego_autopilot": True, "terminate_on_ego_crash": False}
-    stock, stock_obs = _episode(False, 400, seed=7, **config)
-    fast, fast_obs = _episode(True, 400, seed=7, **config)
+    """60 vehicles at the default density (stock highway-env is O(N^2): 100 would take ~30-50 s here):
+    positions, speeds, lanes and crash flags bit for bit, through collisions and recycling."""
+    config = {"ego_autopilot": True, "terminate_on_ego_crash": False, "normal_vehicles_count": 48,
+              "rogue_vehicles_count": 12, "traffic_length": 720.0}
+    stock, stock_obs = _episode(False, 400, seed=2, **config)
+    fast, fast_obs = _episode(True, 400, seed=2, **config)
     crashed = 0
     for t, (a, b) in enumerate(zip(stock, fast)):
         assert np.array_equal(a.vehicle_id, b.vehicle_id), t  # same recycling, same ids
         normal = a.behaviour == "normal"
-        assert normal.sum() == 80
+        assert normal.sum() == 48
         for field in ("x", "y", "speed", "heading", "lane", "crashed"):
             assert np.array_equal(getattr(a, field)[normal], getattr(b, field)[normal]), (t, field)
         # rogues and the ego too: otherwise the normal cars could not stay identical for long
         for field in ("x", "y", "speed", "crashed"):
             assert np.array_equal(getattr(a, field), getattr(b, field)), (t, field)
         crashed = max(crashed, int(a.crashed.sum()))
-    assert crashed > 0  # the comparison covered collisions too
-    assert stock[-1].vehicle_id.max() > 100  # ... and recycled vehicles
+    assert crashed >= 3  # the comparison covered collisions too
+    assert stock[-1].vehicle_id.max() > 60  # ... and recycled vehicles
     for t, (a, b) in enumerate(zip(stock_obs, fast_obs)):
         assert np.array_equal(a, b), t  # the pandas-free Kinematics observation
 
