@@ -6,6 +6,7 @@ in `RoguePredictionObservation`) with gymnasium.
 
 from gymnasium.envs.registration import register, registry
 
+from envs.config import BEHAVIOURS, VEHICLE_CLASSES, VehicleClass
 from envs.errors import ConfigError
 from envs.online import OnlinePredictor, Predictions
 from envs.rogue_highway import RogueHighwayEnv
@@ -26,6 +27,7 @@ def _register() -> None:
 _register()
 
 __all__ = [
+    "BEHAVIOURS",
     "ENV_ID",
     "PREDICTIONS_ENV_ID",
     "ConfigError",
@@ -34,6 +36,8 @@ __all__ = [
     "RogueHighwayEnv",
     "RoguePredictionObservation",
     "TrafficSnapshot",
+    "VEHICLE_CLASSES",
+    "VehicleClass",
     "to_ego_frame",
     "traffic_snapshot",
 ]

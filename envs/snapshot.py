@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 
@@ -39,16 +40,35 @@ class TrafficSnapshot:
         return np.stack([self.x, self.y], axis=1)
 
 
+def _strings(values: list[str]) -> np.ndarray:
+    return np.array(values) if values else np.zeros(0, dtype=str)
+
+
 def traffic_snapshot(env) -> TrafficSnapshot:
     """Snapshot every vehicle of `env` (wrapped or not); leader/follower by lane id and x."""
     base = env.unwrapped
     vehicles = base.road.vehicles
     n = len(vehicles)
-    state = np.array([(*v.position, v.heading, v.speed, v.action["acceleration"], v.LENGTH, v.WIDTH) for v in vehicles],
-                     dtype=np.float64).reshape(n, 7)
-    x, y, heading, speed, accel, length, width = state.T
-    ids = np.fromiter((getattr(v, "vehicle_id", -1) for v in vehicles), dtype=np.int64, count=n)
-    lane = np.fromiter((v.lane_index[2] if v.lane_index else -1 for v in vehicles), dtype=np.int64, count=n)
+    pos = np.array([v.position for v in vehicles], dtype=np.float64).reshape(n, 2)
+    x, y = pos[:, 0].copy(), pos[:, 1].copy()
+    table = [
+        (
+            v.heading,
+            v.speed,
+            v.action["acceleration"],
+            v.LENGTH,
+            v.WIDTH,
+            getattr(v, "vehicle_id", -1),
+            v.lane_index[2] if v.lane_index else -1,
+            getattr(v, "is_rogue", False),
+            v.crashed,
+        )
+        for v in vehicles
+    ]
+    rows = np.fromiter(chain.from_iterable(table), dtype=np.float64, count=9 * n).reshape(n, 9)
+    heading, speed, accel, length, width = (rows[:, k].copy() for k in range(5))
+    ids, lane = rows[:, 5].astype(np.int64), rows[:, 6].astype(np.int64)
+    is_rogue, crashed = rows[:, 7] != 0, rows[:, 8] != 0
     leader = np.full(n, -1, dtype=np.int64)
     follower = np.full(n, -1, dtype=np.int64)
     if n > 1:
@@ -59,20 +79,20 @@ def traffic_snapshot(env) -> TrafficSnapshot:
     return TrafficSnapshot(
         time=float(base.time),
         vehicle_id=ids,
-        x=x.copy(),
-        y=y.copy(),
+        x=x,
+        y=y,
         vx=speed * np.cos(heading),
         vy=speed * np.sin(heading),
-        heading=heading.copy(),
-        speed=speed.copy(),
-        acceleration=accel.copy(),
+        heading=heading,
+        speed=speed,
+        acceleration=accel,
         lane=lane,
-        length=length.copy(),
-        width=width.copy(),
-        vehicle_class=np.array([getattr(v, "vehicle_class", "") for v in vehicles], dtype=str),
-        is_rogue=np.fromiter((bool(getattr(v, "is_rogue", False)) for v in vehicles), dtype=bool, count=n),
-        behaviour=np.array([getattr(v, "behaviour", "") for v in vehicles], dtype=str),
-        crashed=np.fromiter((bool(v.crashed) for v in vehicles), dtype=bool, count=n),
+        length=length,
+        width=width,
+        vehicle_class=_strings([getattr(v, "vehicle_class", "") for v in vehicles]),
+        is_rogue=is_rogue,
+        behaviour=_strings([getattr(v, "behaviour", "") for v in vehicles]),
+        crashed=crashed,
         leader_id=leader,
         follower_id=follower,
     )
