@@ -1,4 +1,4 @@
-"""Displacement metrics over windows, vectorised: field RMSE, the paper's cumulative RMSE, ADE, FDE."""
+"""Displacement metrics over windows (vectorised): field RMSE, the paper's RMSE, ADE, FDE."""
 
 from __future__ import annotations
 

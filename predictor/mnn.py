@@ -114,7 +114,7 @@ class MNNParams:
         settings: dict | None = None,
         provenance: dict | None = None,
     ) -> "MNNParams":
-        """A fresh network: small uniform random weights, memory coefficients zero (the paper's init)."""
+        """A fresh network: small uniform random weights, memory coefficients 0 (the paper's)."""
         if int(hidden) < 1:
             raise PredictorError(f"setting hidden: {hidden!r}, expected >= 1")
         rng = np.random.default_rng(seed)
@@ -278,7 +278,7 @@ def _step_normalised(params: MNNParams, state: MNNState, x: np.ndarray) -> np.nd
 
 
 def mnn_step(params: MNNParams, state: MNNState, u: np.ndarray) -> np.ndarray:
-    """Feed observed differences u (n, 2) in metres; advance `state`; return predicted next (n, 2)."""
+    """Feed observed differences u (n, 2) in metres; advance `state`; return the next (n, 2)."""
     _check(params, state)
     u = np.asarray(u, dtype=np.float64)
     if u.shape != (len(state), N_IO):
@@ -287,7 +287,7 @@ def mnn_step(params: MNNParams, state: MNNState, u: np.ndarray) -> np.ndarray:
 
 
 def mnn_rollout(params: MNNParams, state: MNNState, steps: int) -> np.ndarray:
-    """Predicted next `steps` differences (n, steps, 2) in metres, outputs fed back; state untouched.
+    """The next `steps` differences (n, steps, 2) in metres, outputs fed back; state untouched.
 
     Element 0 is the prediction the last `mnn_step` returned (the next difference); each further
     element feeds the previous prediction back as input (the parallel identification model).

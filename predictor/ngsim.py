@@ -1,4 +1,4 @@
-"""Loader for NGSIM vehicle-trajectory files (the public CSV layout, or the original headerless .txt).
+"""Loader for NGSIM vehicle-trajectory files (the public CSV layout, or the headerless .txt).
 
 Conversions: feet -> metres; road frame x = Local_Y (along the road, direction of travel),
 y = Local_X (across it), as highway-env uses; 10 Hz (dt = 0.1 s). Rows are sorted by
@@ -105,7 +105,8 @@ def _numbers(path: Path, name: str, values: list[str], first_line: int, integer:
         arr = np.array(values, dtype=np.float64)
     except ValueError:
         arr = None
-    if arr is not None and np.all(np.isfinite(arr)) and (not integer or np.all(arr == np.round(arr))):
+    ok = arr is not None and np.all(np.isfinite(arr))
+    if ok and (not integer or np.all(arr == np.round(arr))):
         return arr.astype(np.int64) if integer else arr
     for i, text in enumerate(values):  # find the first offending value to name it
         try:

@@ -1,4 +1,4 @@
-"""The evaluation protocol: train on a vehicle-level split, evaluate held-out windows, refuse leakage.
+"""The evaluation protocol: vehicle-level split, held-out windows, refusal of leakage.
 
 `train_with_split` records in the weights' provenance which vehicles trained the network and how
 the split was drawn; `select_evaluation_tracks` reuses that split when the same data come back,
@@ -68,7 +68,8 @@ def select_evaluation_tracks(params: MNNParams, tracks: Sequence[Track],
     if test_fraction >= 1.0:
         return list(tracks), described or "every track"
     _, test = split_by_vehicle(tracks, test_fraction, seed)
-    return test, described or f"test vehicles of split (test fraction {test_fraction:g}, seed {seed})"
+    return test, described or (f"test vehicles of split (test fraction {test_fraction:g}, "
+                               f"seed {seed})")
 
 
 def check_leakage(params: MNNParams, tracks: Sequence[Track], allow_overlap: bool = False

@@ -69,13 +69,14 @@ class TrainSettings:
         ]
         for name, ok, expected in checks:
             if not ok:
-                raise PredictorError(f"setting {name}: {getattr(self, name)!r}, expected {expected}")
+                raise PredictorError(
+                    f"setting {name}: {getattr(self, name)!r}, expected {expected}")
 
     @classmethod
     def paper(cls, **overrides) -> "TrainSettings":
-        """The paper's protocol: raw metres, eta = eta' = 4e-6, 100,000 epochs, vehicles outermost."""
+        """The paper's protocol: raw metres, eta = eta' = 4e-6, 1e5 epochs, vehicles outermost."""
         base = dict(eta=4e-6, eta_mem=4e-6, epochs=100_000, schedule="paper", normalise="off",
-                    warmup=10)
+                    hidden_error="normalised", warmup=10)
         base.update(overrides)
         return cls(**base)
 

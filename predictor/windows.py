@@ -1,4 +1,4 @@
-"""Evaluation windows (3 s history + 5 s horizon at the data's own rate) and the vehicle-level split."""
+"""Evaluation windows (3 s history + 5 s horizon at the data's rate) and the vehicle split."""
 
 from __future__ import annotations
 

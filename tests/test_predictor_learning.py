@@ -160,5 +160,5 @@ def test_training_data_refusals():
 
 def test_paper_settings():
     s = TrainSettings.paper()
-    assert (s.eta, s.eta_mem, s.epochs, s.schedule, s.normalise) == (4e-6, 4e-6, 100_000,
-                                                                      "paper", "off")
+    assert (s.eta, s.eta_mem, s.epochs, s.schedule, s.normalise, s.hidden_error) == (
+        4e-6, 4e-6, 100_000, "paper", "off", "normalised")
