@@ -63,7 +63,9 @@ def select_evaluation_tracks(params: MNNParams, tracks: Sequence[Track],
             described = (f"held-out vehicles of the weights' training split "
                          f"(test fraction {test_fraction:g}, seed {seed})")
     if test_fraction is None:
-        test_fraction = 1.0
+        # A seed alone means "that seed's split" at the recorded (or default) fraction.
+        test_fraction = 1.0 if seed is None else float(split.get("test_fraction",
+                                                                 DEFAULT_TEST_FRACTION))
     seed = 0 if seed is None else int(seed)
     if test_fraction >= 1.0:
         return list(tracks), described or "every track"

@@ -67,6 +67,9 @@ def test_leakage_is_refused_unless_allowed(trained):
         evaluate(params, data)
     chosen, _ = select_evaluation_tracks(params, data, test_fraction=1.0)
     assert len(chosen) == 10
+    by_seed, how = select_evaluation_tracks(params, data, seed=4)
+    assert sorted(t.vehicle for t in by_seed) == params.provenance["test_vehicles"]
+    assert "test fraction 0.3, seed 4" in how
     assert len(check_leakage(params, data, allow_overlap=True)) == 7
     assert evaluate(params, data, allow_overlap=True).overlap_vehicles == 7
     # A different split of the same data overlaps too.
