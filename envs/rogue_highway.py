@@ -12,7 +12,7 @@ from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
-from envs.config import VEHICLE_CLASSES, check_keys, merge_nested, scenario_defaults, validate
+from envs.config import SLOT_LENGTH, VEHICLE_CLASSES, check_keys, merge_nested, scenario_defaults, validate
 from envs.fast_observation import FastKinematicObservation
 from envs.fast_road import FastRoad, fast_straight_road_network
 from envs.online import configured_predictor, default_prediction_config
@@ -131,7 +131,7 @@ class RogueHighwayEnv(HighwayEnv):
         ego_slot = ego_lane * per_lane + per_lane // 2
         others = [i for i in range(lanes * per_lane) if i != ego_slot]
         slots = sorted(rng.permutation(others)[:n_other].tolist())
-        jitter = (spacing - 18.0) / 2  # keeps centres >= one slot length apart (envs.config.SLOT_LENGTH)
+        jitter = (spacing - SLOT_LENGTH) / 2  # keeps neighbouring centres at least one slot apart
         kinds = ["normal"] * cfg["normal_vehicles_count"] + apportion(
             cfg["rogue"]["behaviours"], cfg["rogue_vehicles_count"]
         )
