@@ -7,7 +7,8 @@ on those same frames: highway-env's stock `env.render()` (rgb_array, for referen
 without overlays, with overlays and HUD (camera on the ego; and zoomed out so that every rogue
 vehicle's overlays are drawn), the same plus a point-by-point `pos2pix` conversion of the overlay
 points (what the vectorised conversion saves), and with overlays plus H.264 encoding (background
-ffmpeg, until the file is closed). Simulation time is not included in any figure.
+ffmpeg, until the file is closed) for three x264 presets, with the CPU time of Python and ffmpeg
+together. Simulation time is not included in any figure.
 """
 
 from __future__ import annotations
@@ -39,8 +40,6 @@ def main() -> int:
         parse_size,
         record_episode,
     )
-    from roguesim.video import VideoWriter
-
     width, height = parse_size(args.size)
     n = args.frames
     env = make_env(args.seed, n / 20 + 5.0, args.weights)
@@ -54,6 +53,7 @@ def main() -> int:
     centres = [camera.centre(f) for f in frames]
     rogue = [int(np.count_nonzero(f.kinds == 1)) for f in frames]
     preds = [int(f.pred_ids.size) for f in frames]
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     print(f"scenario: {len(frames[0].ids)} vehicles, {np.mean(rogue):.0f} rogue ({np.mean(preds):.0f} with "
           f"look-aheads) per frame on average; {len(frames)} frames {width}x{height}; "
           f"simulation {len(recording.frames) / sim:.0f} steps/s (not counted below)")
@@ -65,7 +65,7 @@ def main() -> int:
             for k in range(len(frames)):
                 fn(k)
         dt = (time.perf_counter() - t0) / (reps * len(frames))
-        print(f"{label:<44s} {1 / dt:8.0f} frames/s  {dt * 1e3:6.2f} ms/frame")
+        print(f"{label:<50s} {1 / dt:6.0f} frames/s  {dt * 1e3:6.2f} ms/frame")
 
     # Stock highway-env frame of the live env's final state: road, vehicles, surfarray capture.
     env.unwrapped.config.update(screen_width=width, screen_height=height)
@@ -96,23 +96,31 @@ def main() -> int:
 
     bench("  (+ overlay points through pos2pix, 1 by 1)", pointwise)
 
+    for preset in ("ultrafast", "superfast", "veryfast"):
+        encode(preset, full, frames, centres, actual, recording.fps, width, height)
+    env.close()
+    return 0
+
+
+def encode(preset: str, renderer, frames, centres, actual, fps: float, width: int, height: int) -> None:  # type: ignore[no-untyped-def]
+    """Time drawing plus H.264 encoding with one x264 preset, until the file is closed."""
+    from roguesim.video import VideoWriter
+
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mp4")
         cpu0 = cpu_seconds()
         t0 = time.perf_counter()
-        with VideoWriter(path, width, height, fps=recording.fps, pixel_format=full.pixel_format) as writer:
+        with VideoWriter(path, width, height, fps=fps, preset=preset, pixel_format=renderer.pixel_format) as writer:
             for k in range(len(frames)):
-                writer.write(full.draw(frames[k], centres[k], actual[k], "actual", k))
+                writer.write(renderer.draw(frames[k], centres[k], actual[k], "actual", k))
         dt = (time.perf_counter() - t0) / len(frames)
+        # CPU time of this process and ffmpeg together: what the frames cost whatever else runs.
         cpu = (cpu_seconds() - cpu0) / len(frames)
         size = os.path.getsize(path)
-    print(f"{'render + overlays + HUD + H.264 encode':<44s} {1 / dt:8.0f} frames/s  {dt * 1e3:6.2f} ms/frame"
-          f"  ({size / 1e3 / (len(frames) / recording.fps):.0f} kB per second of video)")
-    # CPU time of this process and ffmpeg together: what the frames cost whatever else is running.
-    print(f"{'  CPU time, Python + ffmpeg, per frame':<44s} {'':8s}           {cpu * 1e3:6.2f} ms/frame"
-          f"  (os.cpu_count() = {os.cpu_count()}, load average {os.getloadavg()[0]:.1f})")
-    env.close()
-    return 0
+    default = " (default)" if preset == VideoWriter.DEFAULT_PRESET else ""
+    label = f"render + overlays + HUD + H.264 {preset}{default}"
+    print(f"{label:<50s} {1 / dt:6.0f} frames/s  {dt * 1e3:6.2f} ms/frame  CPU {cpu * 1e3:5.2f} ms/frame, "
+          f"{size / 1e3 / (len(frames) / fps):.0f} kB/s of video")
 
 
 def cpu_seconds() -> float:

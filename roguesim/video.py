@@ -68,6 +68,13 @@ def ffmpeg_command(
 class VideoWriter:
     """Writes frames to an MP4 or GIF file: bytes in `pixel_format`, or (H, W, 3) uint8 RGB arrays."""
 
+    # x264's speed/size trade-off, measured side by side at 1280x320 (benchmarks/render_bench.py):
+    # drawing plus encoding costs ~4.8 ms of CPU per frame (Python and ffmpeg) with "ultrafast",
+    # ~6.6 ms with "superfast" (0.6x the bytes), ~9.5 ms with "veryfast" (0.2x the bytes). On a
+    # shared 2-core machine the fastest keeps well above real time x 5; files stay small anyway
+    # (~160 kB per second of video).
+    DEFAULT_PRESET = "ultrafast"
+
     def __init__(
         self,
         path: str | os.PathLike[str],
@@ -75,7 +82,7 @@ class VideoWriter:
         height: int,
         fps: float = 20.0,
         crf: int = 23,
-        preset: str = "superfast",
+        preset: str = DEFAULT_PRESET,
         queue_frames: int = 32,
         pixel_format: str = "rgb24",
     ) -> None:
