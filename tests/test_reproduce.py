@@ -1,0 +1,134 @@
+"""`roguesim reproduce --quick` end to end, the seed check, and the packaged weights' commands."""
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from predictor import load_weights
+from roguesim import reproduce as rp
+from roguesim.cli import main
+from roguesim.errors import RoguesimError
+
+HEADER = ("Vehicle_ID,Frame_ID,Total_Frames,Global_Time,Local_X,Local_Y,Global_X,Global_Y,"
+          "v_length,v_Width,v_Class,v_Vel,v_Acc,Lane_ID,O_Zone,D_Zone,Int_ID,Section_ID,"
+          "Direction,Movement,Preceding,Following,Space_Headway,Time_Headway,Location")
+
+
+def _mini_ngsim(path):
+    """12 vehicles, 10 s each at 10 Hz, in the NGSIM layout (feet)."""
+    rng = np.random.default_rng(0)
+    lines = [HEADER]
+    for veh in range(1, 13):
+        speed = rng.uniform(20.0, 50.0)
+        y = np.cumsum(np.full(100, speed * 0.1) + rng.normal(scale=0.05, size=100))
+        x = 6.0 + np.cumsum(rng.normal(scale=0.02, size=100))
+        for i in range(100):
+            lines.append(",".join(str(v) for v in [veh, 100 + i, 100, 0, x[i], y[i], x[i], y[i],
+                                                  15, 6, 2, speed, 0, 2] + [0] * 10 + ["us-101"]))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("reproduce")
+    ngsim = _mini_ngsim(root / "mini-ngsim.csv")
+    out = root / "out"
+    lines: list[str] = []
+    results = rp.reproduce(out, quick=True, ngsim=ngsim, echo=lines.append)
+    return out, ngsim, results, lines
+
+
+def test_quick_chain_writes_every_table_figure_and_weights(quick_run):
+    out, _, results, lines = quick_run
+    names = [w.name for w in rp.WEIGHTS]
+    for name in names:
+        assert load_weights(out / "weights" / f"{name}.npz").hidden_size == 6
+        ev = results["evaluations"][name]
+        assert ev["windows"] > 0 and len(ev["horizons_s"]) == 5
+        assert set(ev["predictors"]) == {"mnn", "cv", "cv_mean1s", "ca", "kalman_cv", "kalman_ca"}
+        for s in ev["predictors"].values():
+            assert len(s["rmse"]) == len(s["rmse_paper"]) == 5 and np.all(np.isfinite(s["rmse"]))
+        assert results["online"][name]["count"][0] > 0
+    # Synthetic weights are scored on every track of the held-out episodes; NGSIM on its split.
+    assert results["evaluations"]["synthetic"]["subset"] == "every track"
+    assert "held-out vehicles" in results["evaluations"]["ngsim"]["subset"]
+    for png in ("rmse_synthetic.png", "rmse_ngsim.png"):
+        assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    on_disk = json.loads((out / "results.json").read_text())
+    assert on_disk["evaluations"] == results["evaluations"]
+    md = (out / "results.md").read_text()
+    assert "roguesim train --data" in md and "| **MNN** |" in md and "CS-LSTM (paper)" in md
+    assert results["comparison"] == {}  # quick weights are not compared with the packaged ones
+
+
+def test_quick_chain_reports_progress_and_total_time(quick_run):
+    _, _, results, lines = quick_run
+    numbered = [line for line in lines if line.startswith("[")]
+    total = int(numbered[0].split("]")[0].split("/")[1])
+    assert len(numbered) == total and numbered[-1].startswith(f"[{total}/{total}]")
+    assert any(line.strip().startswith("$ roguesim generate") for line in lines)
+    assert "total time" in lines[-1] and results["total_seconds"] > 0
+    assert len(results["steps"]) == total - 1  # every command and online check, timed
+
+
+def test_heldout_seeds_are_disjoint_and_an_overlap_is_refused(quick_run, tmp_path):
+    out, _, results, _ = quick_run
+    seeds = results["seeds"]
+    assert set(seeds["heldout"]).isdisjoint(seeds["paper"] + seeds["large"])
+    plan = rp.Plan(tmp_path, quick=True, ngsim=None)
+    for name, source in (("paper", "paper"), ("large", "large"), ("heldout", "paper")):
+        shutil.copytree(out / "data" / source, plan.dataset_dir(name))
+    with pytest.raises(RoguesimError, match=r"episode seed \d+ is also in training set"):
+        rp.check_disjoint_seeds(plan)
+
+
+def test_evaluate_defaults_to_packaged_synthetic_and_short_names_work(quick_run, capsys):
+    out, ngsim, _, _ = quick_run
+    assert main(["evaluate", "--data", str(out / "data" / "heldout"), "--json"]) == 0
+    got = json.loads(capsys.readouterr().out)
+    assert got["weights"] == "synthetic" and got["dt"] == pytest.approx(0.05)
+    assert main(["evaluate", "--ngsim", str(ngsim), "--weights", "ngsim", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["dt"] == pytest.approx(0.1)
+
+
+def test_packaged_weights_match_the_documented_commands():
+    """The settings recorded in each packaged file are the options its reproduce command passes."""
+    flag = {"schedule": "--schedule", "epochs": "--epochs", "eta": "--eta", "eta_mem": "--eta-mem",
+            "hidden": "--hidden", "normalise": "--normalise", "hidden_error": "--hidden-error",
+            "activation_factor": "--activation-factor", "warmup": "--warmup",
+            "init_scale": "--init-scale", "seed": "--seed"}
+    for spec in rp.WEIGHTS:
+        if not spec.packaged:
+            continue
+        params = load_weights(spec.packaged)
+        opts = dict(zip(spec.options[::2], spec.options[1::2]))
+        for key, option in flag.items():
+            assert str(params.settings[key]) == opts[option] or \
+                float(params.settings[key]) == float(opts[option]), (spec.name, key)
+        split = params.provenance["split"]
+        assert split["test_fraction"] == float(opts["--test-fraction"])
+        source = params.provenance["sources"][0]
+        assert source["name"] == ("us101-dev.csv" if spec.source == "ngsim" else spec.source)
+
+
+def test_dry_run_lists_commands_and_bad_ngsim_path_is_one_line(tmp_path, capsys):
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--dry-run"]) == 0
+    commands = capsys.readouterr().out.splitlines()
+    assert commands[0].startswith("roguesim generate") and "--episodes 16" in commands[1]
+    assert sum(c.startswith("roguesim train") for c in commands) == len(rp.WEIGHTS)
+    assert not (tmp_path / "r").exists()
+    code = main(["reproduce", "--out", str(tmp_path / "r"), "--quick", "--ngsim",
+                 str(tmp_path / "missing.csv")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "missing.csv does not exist" in err[0]
+
+
+def test_targets_flags_ratio_and_every_horizon():
+    ev = {"predictors": {"mnn": {"rmse": [1, 2, 3, 4, 5]}, "cv": {"rmse": [2, 3, 4, 5, 10]},
+                         "ca": {"rmse": [0.5, 3, 4, 5, 9]}}}
+    t = rp.targets(ev)
+    assert t["ratio_5s_to_cv"] == pytest.approx(0.5) and t["ratio_met"]
+    assert t["below_every_baseline"] == [False, True, True, True, True] and not t["below_met"]
