@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import difflib
+import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
@@ -110,6 +111,8 @@ def _unknown(key: str, known: list[str]) -> None:
 def _number(key: str, value: Any) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         _fail(key, value, "expected a number")
+    if not math.isfinite(value):  # NaN passes every comparison below; inf overflows the road
+        _fail(key, value, "expected a finite number")
     return float(value)
 
 
@@ -145,7 +148,9 @@ def merge_nested(base: dict, override: Mapping, path: str, replace: frozenset[st
         sub = f"{path}.{key}"
         if key not in base:
             _unknown(sub, [f"{path}.{k}" for k in base])
-        if isinstance(base[key], dict) and isinstance(value, Mapping) and sub not in replace:
+        if isinstance(base[key], dict) and sub not in replace:
+            if not isinstance(value, Mapping):
+                _fail(sub, value, "expected a mapping")
             out[key] = merge_nested(base[key], value, sub, replace)
         else:
             out[key] = copy.deepcopy(dict(value) if isinstance(value, Mapping) else value)

@@ -65,7 +65,10 @@ def _read_columns(path: Path) -> tuple[dict[str, list[str]], int]:
         if not first.strip():
             raise PredictorError(f"{path}: empty file, expected NGSIM trajectory rows")
         fh.seek(0)
-        has_header = any(ch.isalpha() for ch in first.split(",")[0].split()[0])
+        # The first field decides (data rows hold letters too, in Location); a leading empty
+        # field, as in a CSV written with its index column, does not count.
+        tokens = first.replace(",", " ").split()
+        has_header = bool(tokens) and any(ch.isalpha() for ch in tokens[0])
         if "," in first:
             rows = csv.reader(fh)
         else:
@@ -80,8 +83,8 @@ def _read_columns(path: Path) -> tuple[dict[str, list[str]], int]:
         wanted = list(REQUIRED) + [c for c in ("Location", "Global_Time") if c.lower() in lookup]
         for name in REQUIRED:
             if name.lower() not in lookup:
-                raise PredictorError(f"{path}: missing column {name!r} "
-                                     f"(found: {', '.join(header[:30])})")
+                found = ", ".join(" ".join(h.split()) for h in header[:30])  # one line
+                raise PredictorError(f"{path}: missing column {name!r} (found: {found})")
         index = [lookup[c.lower()] for c in wanted]
         width = max(index) + 1
         columns: dict[str, list[str]] = {c: [] for c in wanted}
@@ -106,7 +109,8 @@ def _numbers(path: Path, name: str, values: list[str], first_line: int, integer:
     except ValueError:
         arr = None
     ok = arr is not None and np.all(np.isfinite(arr))
-    if ok and (not integer or np.all(arr == np.round(arr))):
+    # Integers beyond 2**53 are not exact in float64 and would wrap in int64: refused.
+    if ok and (not integer or (np.all(arr == np.round(arr)) and np.all(np.abs(arr) < 2.0**53))):
         return arr.astype(np.int64) if integer else arr
     for i, text in enumerate(values):  # find the first offending value to name it
         try:
@@ -117,7 +121,7 @@ def _numbers(path: Path, name: str, values: list[str], first_line: int, integer:
         if not np.isfinite(value):
             raise PredictorError(f"{path}: line {first_line + i}: column {name!r} value "
                                  f"{text!r} is not finite")
-        if integer and value != round(value):
+        if integer and (value != round(value) or abs(value) >= 2.0**53):
             raise PredictorError(f"{path}: line {first_line + i}: column {name!r} value "
                                  f"{text!r} is not an integer")
     raise PredictorError(f"{path}: column {name!r} could not be read")  # pragma: no cover
@@ -129,7 +133,13 @@ def load_ngsim(path: str | os.PathLike, *, min_duration: float = 8.0,
     path = Path(path)
     if not path.is_file():
         raise PredictorError(f"NGSIM file {path} does not exist")
-    columns, first_line = _read_columns(path)
+    try:
+        columns, first_line = _read_columns(path)
+    except UnicodeDecodeError as exc:
+        bad = exc.object[exc.start:exc.start + 1]
+        raise PredictorError(f"{path}: not a text file (byte {bad!r} is not UTF-8)") from None
+    except csv.Error as exc:
+        raise PredictorError(f"{path}: malformed CSV ({exc})") from None
     vehicle = _numbers(path, "Vehicle_ID", columns["Vehicle_ID"], first_line, integer=True)
     frame = _numbers(path, "Frame_ID", columns["Frame_ID"], first_line, integer=True)
     local_x = _numbers(path, "Local_X", columns["Local_X"], first_line, integer=False)

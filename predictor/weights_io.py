@@ -11,6 +11,7 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -95,9 +96,12 @@ def _scalar(data: dict, name: str, where: str, kind: type) -> float | int | str:
     if arr.shape != ():
         raise PredictorError(f"{where}: entry {name!r} has shape {arr.shape}, expected a scalar")
     try:
-        return kind(arr.item())
-    except (TypeError, ValueError):
+        value = kind(arr.item())
+    except (TypeError, ValueError, OverflowError):  # OverflowError: int(inf)
         raise PredictorError(f"{where}: entry {name!r} = {arr.item()!r} is not a {kind.__name__}")
+    if kind is int and value != arr.item():  # 1.5 or "1" would pass int() silently
+        raise PredictorError(f"{where}: entry {name!r} = {arr.item()!r} is not an integer")
+    return value
 
 
 def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
@@ -105,10 +109,21 @@ def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
     path = resolve_weights(path_or_name)
     where = f"weights file {path}"
     try:
+        with open(path, "rb") as fh:
+            head = fh.read(4)
+    except OSError as exc:
+        raise PredictorError(f"{where}: cannot read ({exc.strerror or exc})")
+    if head != b"PK\x03\x04":
+        # Not a zip archive (a PNG, a bare .npy, random bytes): np.load would try a pickle or an
+        # array and fail with a misleading message, so refuse here.
+        raise PredictorError(f"{where}: not a readable .npz file (a weights file is a zip archive; "
+                             f"this one starts with {head!r})")
+    try:
         with np.load(path, allow_pickle=False) as npz:
             data = {name: npz[name] for name in npz.files}
-    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-        raise PredictorError(f"{where}: not a readable .npz file ({exc})")
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError,
+            RuntimeError) as exc:  # damaged archives: bad headers, CRC, deflate data, "encrypted"
+        raise PredictorError(f"{where}: not a readable .npz file ({' '.join(str(exc).split())[:200]})")
     fmt = data.get("format")
     if fmt is None or fmt.shape != () or str(fmt.item()) != FORMAT_NAME:
         raise PredictorError(f"{where}: not a roguesim MNN weights file (format entry missing "

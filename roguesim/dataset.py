@@ -391,7 +391,11 @@ def list_episodes(directory: str | os.PathLike[str]) -> list[EpisodeInfo]:
             raise RoguesimError(f"{meta_file}: key 'episode' is {meta['episode']}, but the file name "
                                 f"says {index}")
         data_file = directory / str(meta["data_file"])
-        if data_file.parent != directory or not data_file.is_file():
+        try:
+            found = data_file.parent == directory and data_file.is_file()
+        except OSError:  # a name the file system refuses (too long): no such file either
+            found = False
+        if not found:
             raise RoguesimError(f"{meta_file}: data file {meta['data_file']!r} not found")
         episodes.append(EpisodeInfo(index=index, metadata_file=meta_file, data_file=data_file,
                                     metadata=meta))
