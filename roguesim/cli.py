@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
-from typing import Sequence
+from typing import NoReturn, Sequence
 
 # Each module in roguesim.commands defines `add_parser(subparsers)`, which registers its
 # sub-command with `set_defaults(func=run)`. Modules keep heavy imports (highway-env, pygame)
@@ -13,9 +14,23 @@ from typing import Sequence
 COMMAND_MODULES = ("demo", "generate", "train", "evaluate", "render", "reproduce")
 
 
+def _one_line(text: str) -> str:
+    """A message on one line, whatever the exception put in it."""
+    return " ".join(str(text).split())
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose usage errors are one line on stderr, like every other bad input."""
+
+    def error(self, message: str) -> NoReturn:
+        """Print `PROG: error: MESSAGE (see 'PROG --help')` and exit with status 2."""
+        self.exit(2, f"{self.prog}: error: {_one_line(message)} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every available sub-command."""
-    parser = argparse.ArgumentParser(
+    # Sub-command parsers are made with the parent's class, so they share its one-line errors.
+    parser = _Parser(
         prog="roguesim",
         description="Rogue-vehicle traffic in highway-env with live MNN trajectory look-aheads.",
     )
@@ -32,11 +47,28 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _input_errors() -> tuple[type[Exception], ...]:
-    from envs.errors import ConfigError
+    """The packages' bad-input error types (evaluated only once something was raised)."""
     from predictor.errors import PredictorError
     from roguesim.errors import RoguesimError
 
-    return (PredictorError, ConfigError, RoguesimError)
+    errors: list[type[Exception]] = [PredictorError, RoguesimError]
+    # Importing envs loads highway-env (0.7 s); if nothing imported it, no ConfigError was raised.
+    config_errors = sys.modules.get("envs.errors")
+    if config_errors is not None:
+        errors.append(config_errors.ConfigError)
+    return tuple(errors)
+
+
+def _fail(command: str, message: object) -> int:
+    print(f"roguesim {command}: error: {_one_line(str(message))}", file=sys.stderr)
+    return 2
+
+
+def _quiet_stdout() -> None:
+    """The reader of stdout went away (`roguesim ... | head`): drop further output silently."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -48,12 +80,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     try:
         result = args.func(args)
+        sys.stdout.flush()
     except _input_errors() as exc:
-        print(f"roguesim {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+        return _fail(args.command, exc)
     except KeyboardInterrupt:
         print(f"roguesim {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        _quiet_stdout()
+        return 141  # 128 + SIGPIPE, as a shell reports a command killed by a closed pipe
+    except OSError as exc:
+        # The file system refused a path the user gave (permission, a directory where a file
+        # belongs, a full disk): input to fix, so the same one line and status as bad input.
+        return _fail(args.command, exc)
     return int(result or 0)
 
 
