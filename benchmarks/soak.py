@@ -1,17 +1,21 @@
 """Soak run: one simulated hour of rogue-highway-v0 with online MNN prediction; memory must stay flat.
 
-    nice -n 10 /work/venv/bin/python benchmarks/soak.py [--minutes 60] [--every 1] [--seed 0]
-        [--weights NAME_OR_PATH]
+    nice -n 10 /work/venv/bin/python benchmarks/soak.py [--minutes 60] [--episode-minutes M]
+        [--every 1] [--seed 0] [--weights NAME_OR_PATH]
 
-One episode of `--minutes` simulated minutes (72,000 steps at 20 Hz for the hour): the default
-scenario (80 normal + 20 rogue vehicles + the ego on autopilot, crashes do not end the episode),
-online prediction with accuracy bookkeeping on, the packaged default weights ("ngsim" when the
-default "synthetic" file is absent). Every `--every` simulated minutes it prints one row: resident
-memory (VmRSS from /proc/self/status), steps/s over that interval (wall clock and CPU), and the
-sizes of everything that could grow with time: vehicles and objects on the road, vehicle
-histories, collision records, crashed ids, the online predictor's slots and bytes, and Python's
-live object count. The last lines compare the end with the first interval (after warm-up: numba
-compilation, readiness) and say whether memory grew.
+`--minutes` simulated minutes (72,000 steps at 20 Hz for the hour) of the default scenario (80
+normal + 20 rogue vehicles + the ego on autopilot, crashes do not end the episode), online
+prediction with accuracy bookkeeping on, the packaged default weights ("ngsim" when the default
+"synthetic" file is absent). By default one single episode lasts the whole run; `--episode-minutes
+M` instead resets the same env (next seed) every M minutes, as a long `roguesim generate` does.
+
+Every `--every` simulated minutes it prints one row: resident memory (VmRSS from
+/proc/self/status), steps/s over that interval (wall clock and CPU), whether the traffic still
+moves (mean speed, vehicles crashed on the road, vehicles created so far) and the sizes of
+everything that could grow with time: vehicles and objects on the road, vehicle histories,
+collision records, crashed ids, the online predictor's slots and bytes, and Python's live object
+count. The last lines compare the end with the first interval (after warm-up: numba compilation,
+readiness) and say whether memory grew; exit status 1 if it did.
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import os
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 import envs
 from predictor import packaged_weights
@@ -40,22 +46,25 @@ def default_weights() -> str | None:
     return None if "synthetic" in packaged_weights() else "ngsim"
 
 
-def make_env(minutes: float, weights: str | None) -> envs.RogueHighwayEnv:
-    """The soak scenario: default traffic, ego on autopilot, an episode as long as the run."""
+def make_env(episode_minutes: float, weights: str | None) -> envs.RogueHighwayEnv:
+    """The soak scenario: default traffic, ego on autopilot, crashes end nothing."""
     prediction: dict = {"enabled": True, "accuracy": True}
     if weights is not None:
         prediction["weights"] = weights
     return envs.RogueHighwayEnv(config={
         "ego_autopilot": True, "terminate_on_ego_crash": False,
-        "duration": minutes * 60.0 + 10.0, "prediction": prediction,
+        "duration": episode_minutes * 60.0 + 10.0, "prediction": prediction,
     })
 
 
-def sizes(env: envs.RogueHighwayEnv) -> dict[str, int]:
-    """Counts of every structure that could grow over an episode."""
+def sizes(env: envs.RogueHighwayEnv) -> dict[str, float]:
+    """Motion figures and counts of every structure that could grow over an episode."""
     road = env.road
     op = env.online_predictor
     return {
+        "mean_m/s": round(float(np.mean([v.speed for v in road.vehicles])), 1),
+        "crashed": sum(bool(v.crashed) for v in road.vehicles),
+        "created": env._next_vehicle_id - 1,
         "vehicles": len(road.vehicles),
         "objects": len(road.objects),
         "history": sum(len(getattr(v, "history", ())) for v in road.vehicles),
@@ -71,22 +80,27 @@ def main(argv: list[str] | None = None) -> int:
     """Run the soak and print its table; exit status 1 when memory grew."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--minutes", type=float, default=60.0, help="simulated minutes (default 60)")
+    ap.add_argument("--episode-minutes", type=float, default=None,
+                    help="reset every M simulated minutes (default: one episode for the whole run)")
     ap.add_argument("--every", type=float, default=1.0, help="report every N simulated minutes (default 1)")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed + 1, ...)")
     ap.add_argument("--weights", default=None, help="weights name or path (default: packaged default)")
     ap.add_argument("--tolerance", type=float, default=10.0,
                     help="MiB of RSS growth after the first interval still counted as flat (default 10)")
     args = ap.parse_args(argv)
     weights = args.weights if args.weights is not None else default_weights()
+    episode_minutes = args.episode_minutes or args.minutes
 
     start_rss = rss_mib()
-    env = make_env(args.minutes, weights)
+    env = make_env(episode_minutes, weights)
     env.reset(seed=args.seed)
     freq = env.config["policy_frequency"]
     total = int(round(args.minutes * 60 * freq))
     every = max(1, int(round(args.every * 60 * freq)))
-    print(f"soak: {args.minutes:g} simulated minutes = {total} steps at {freq} Hz, seed {args.seed}, "
-          f"weights {weights or 'packaged default'}, pid {os.getpid()}")
+    per_episode = int(round(episode_minutes * 60 * freq))
+    print(f"soak: {args.minutes:g} simulated minutes = {total} steps at {freq} Hz in episodes of "
+          f"{episode_minutes:g} min, first seed {args.seed}, weights {weights or 'packaged default'}, "
+          f"pid {os.getpid()}")
     print(f"RSS at start (imports done, before the env): {start_rss:.1f} MiB; after reset: {rss_mib():.1f} MiB")
     cols = ["sim_min", "rss_MiB", "steps/s", "cpu_steps/s", *sizes(env)]
     print("  ".join(f"{c:>11}" for c in cols))
@@ -94,11 +108,16 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[tuple[float, float, float]] = []
     t_wall, t_cpu = time.perf_counter(), time.process_time()
     began = t_wall
-    step = 0
+    step, episode, in_episode = 0, 0, 0
     while step < total:
         n = min(every, total - step)
         for _ in range(n):
+            if in_episode == per_episode:
+                episode += 1
+                env.reset(seed=args.seed + episode)
+                in_episode = 0
             env.step(1)
+            in_episode += 1
         step += n
         now_wall, now_cpu = time.perf_counter(), time.process_time()
         rate, cpu_rate = n / (now_wall - t_wall), n / max(now_cpu - t_cpu, 1e-9)
