@@ -13,6 +13,7 @@ from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
 from envs.config import SLOT_LENGTH, VEHICLE_CLASSES, check_keys, merge_nested, scenario_defaults, validate
+from envs.errors import ConfigError
 from envs.fast_observation import FastKinematicObservation
 from envs.fast_road import FastRoad, fast_straight_road_network
 from envs.online import configured_predictor, default_prediction_config
@@ -112,7 +113,13 @@ class RogueHighwayEnv(HighwayEnv):
 
     def define_spaces(self) -> None:
         """AbstractEnv.define_spaces; the fast scenario observes Kinematics without pandas."""
-        super().define_spaces()
+        try:
+            super().define_spaces()
+        except (ValueError, TypeError) as exc:
+            # highway-env's factories refuse an unknown type or option with a bare ValueError
+            # ("Unknown observation type") or TypeError (unexpected keyword): name the key.
+            key = "action" if "action" in str(exc).lower() else "observation"
+            raise ConfigError(f"config key {key!r} = {self.config[key]!r}: {exc}") from None
         if self.config["fast"] and type(self.observation_type) is KinematicObservation:
             self.observation_type = FastKinematicObservation(self, **self.config["observation"])
 
