@@ -104,13 +104,18 @@ class Evaluation:
         return {"dt": self.dt, "windows": len(self.windows),
                 "vehicles": len(self.windows.vehicles), "horizons_s": self.horizons_s,
                 "subset": self.subset, "overlap_vehicles": self.overlap_vehicles,
+                "skipped_short_tracks": self.windows.skipped,
                 "predictors": self.scores}
 
     def table(self) -> str:
         """Plain-text tables: field RMSE at each horizon with ADE/FDE, then the paper's formula."""
         heads = [f"{h:g} s" for h in self.horizons_s]
-        lines = [f"{len(self.windows)} windows from {len(self.windows.vehicles)} vehicles, "
-                 f"dt {self.dt:g} s ({self.subset})", "",
+        head = (f"{len(self.windows)} windows from {len(self.windows.vehicles)} vehicles, "
+                f"dt {self.dt:g} s ({self.subset})")
+        if self.windows.skipped:
+            span_s = (self.windows.history.shape[1] + self.windows.future.shape[1]) * self.dt
+            head += f"; {self.windows.skipped} tracks shorter than {span_s:g} s skipped"
+        lines = [head, "",
                  "RMSE (m), field convention   " + "".join(f"{h:>7}" for h in heads)
                  + f"{'ADE':>7}{'FDE':>7}"]
         for name, s in self.scores.items():

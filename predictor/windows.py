@@ -32,6 +32,7 @@ class Windows:
     track_index: np.ndarray  # (n,) index into `tracks`
     tracks: list[Track]
     dt: float
+    skipped: int = 0  # tracks shorter than one window (history + horizon), left out
 
     def __len__(self) -> int:
         return int(self.history.shape[0])
@@ -63,8 +64,10 @@ def make_windows(tracks: Sequence[Track], history_s: float = HISTORY_S,
         raise PredictorError(f"windows: stride {stride!r}, expected >= 1")
     span = h + f
     hist, fut, index = [], [], []
+    skipped = 0
     for i, track in enumerate(tracks):
         if len(track) < span:
+            skipped += 1
             continue
         w = np.lib.stride_tricks.sliding_window_view(track.positions, span, axis=0)[::stride]
         w = np.moveaxis(w, -1, 1)  # (n, span, 2)
@@ -73,9 +76,9 @@ def make_windows(tracks: Sequence[Track], history_s: float = HISTORY_S,
         index.append(np.full(w.shape[0], i, dtype=np.int64))
     if not hist:
         raise PredictorError(f"windows: no track spans {history_s:g} s + {horizon_s:g} s "
-                             f"({span} samples at {dt:g} s)")
+                             f"({span} samples at {dt:g} s; all {skipped} tracks are shorter)")
     return Windows(history=np.concatenate(hist), future=np.concatenate(fut),
-                   track_index=np.concatenate(index), tracks=tracks, dt=dt)
+                   track_index=np.concatenate(index), tracks=tracks, dt=dt, skipped=skipped)
 
 
 def split_by_vehicle(tracks: Sequence[Track], test_fraction: float, seed: int

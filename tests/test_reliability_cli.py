@@ -128,6 +128,10 @@ def make_inputs(d: Path) -> None:
     (d / "ds-other-files" / "notes.txt").write_text("not a dataset")
     dataset_dir(d / "ds-good", frames=200)
     dataset_dir(d / "ds-short", frames=100)
+    mixed = d / "ds-mixed"  # an 8 s episode (6 vehicles) and a 5 s one (6 more)
+    dataset_dir(mixed, frames=200)
+    short = dataset.synthetic_table(episode=1, frames=100, n_vehicles=6)
+    dataset.write_episode(mixed, 1, short, {"seed": 6, "dt": 0.05}, "csv")
     dataset_dir(d / "ds-no-rogues", n_rogues=0)
     dataset_dir(d / "ds-missing-column", edit=lambda t: _csv_drop_column(t, "y"))
     dataset_dir(d / "ds-text", edit=lambda t: _csv_cell(t, 9, "x", "abc"))
@@ -263,6 +267,17 @@ OK_CASES = [
 ]
 
 
+# Evaluation skips tracks too short for one 3 s + 5 s window and says how many.
+EVAL_CASES = [
+    Case("evaluate-short-tracks-counted", ("evaluate", "--weights", "{d}/w-good.npz", "--ngsim", "{d}/mixed.csv",
+                                           "--min-duration", "0", "--test-fraction", "1", "--allow-overlap"),
+         ("from 8 vehicles", "6 tracks shorter than 8 s skipped")),
+    Case("evaluate-short-dataset-tracks-counted", ("evaluate", "--weights", "{d}/w-20hz.npz", "--data",
+                                                   "{d}/ds-mixed", "--json", "--all-vehicles"),
+         ('"skipped_short_tracks": 6',)),
+]
+
+
 def _run(case: Case, d: Path) -> tuple[subprocess.CompletedProcess, Path]:
     out = d / "out" / case.name
     out.mkdir(parents=True)
@@ -279,7 +294,7 @@ def results(tmp_path_factory) -> dict[str, tuple[subprocess.CompletedProcess, Pa
     d = tmp_path_factory.mktemp("inputs")
     make_inputs(d)
     with ThreadPoolExecutor(max_workers=2) as pool:  # the machine has two cores
-        futures = {c.name: pool.submit(_run, c, d) for c in CASES + OK_CASES}
+        futures = {c.name: pool.submit(_run, c, d) for c in CASES + OK_CASES + EVAL_CASES}
         return {name: f.result() for name, f in futures.items()}
 
 
@@ -322,3 +337,12 @@ def test_unsorted_and_duplicated_ngsim_rows_train_the_same_network(results):
     for other in arrays.values():
         for key, value in reference.items():
             np.testing.assert_array_equal(other[key], value)
+
+
+@pytest.mark.parametrize("case", EVAL_CASES, ids=[c.name for c in EVAL_CASES])
+def test_evaluation_counts_tracks_too_short_for_a_window(results, case):
+    proc, _ = results[case.name]
+    assert proc.returncode == 0, proc.stderr
+    first = proc.stdout.splitlines()[0]
+    for text in case.expect:
+        assert text in first, (text, first)
