@@ -22,6 +22,7 @@ import contextlib
 import io
 import json
 import math
+import shlex
 import sys
 import time
 from dataclasses import dataclass, field
@@ -33,7 +34,8 @@ import numpy as np
 from roguesim.errors import RoguesimError
 
 # The NGSIM dev sample, next to the repository (../shared/data/ngsim-us101/).
-DEFAULT_NGSIM = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
+DEFAULT_NGSIM = (Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101"
+                 / "us101-dev.csv")
 
 # Datasets: (name, `roguesim generate` options). Base seeds: paper 0, large 1, held-out 1000.
 DATASETS: dict[str, tuple[str, ...]] = {
@@ -89,7 +91,7 @@ WEIGHTS: tuple[WeightsSpec, ...] = (
                 "shipped NGSIM weights: project schedule, vehicle-level split"),
 )
 
-# Online check: seconds of rogue-highway-v0 and the env seed (no dataset uses it as an episode seed).
+# Online check: seconds of traffic and env seed (no dataset has it as an episode seed).
 ONLINE_SECONDS, QUICK_ONLINE_SECONDS = 60.0, 10.0
 ONLINE_SEED = 20261212
 
@@ -113,11 +115,7 @@ class Step:
     @property
     def command(self) -> str:
         """The shell command line."""
-        return "roguesim " + " ".join(_quote(a) for a in self.argv)
-
-
-def _quote(arg: str) -> str:
-    return arg if arg and all(c.isalnum() or c in "-_./=:,+" for c in arg) else repr(arg)
+        return "roguesim " + " ".join(shlex.quote(a) for a in self.argv)
 
 
 def _quick_options(options: tuple[str, ...], epochs: int) -> tuple[str, ...]:
@@ -197,15 +195,15 @@ def episode_seeds(directory: Path) -> set[int]:
 
 
 def check_disjoint_seeds(plan: Plan) -> dict[str, list[int]]:
-    """Episode seeds per dataset; RoguesimError if the held-out set shares one with a training set."""
+    """Episode seeds per dataset; RoguesimError if a held-out seed is also a training seed."""
     seeds = {name: sorted(episode_seeds(plan.dataset_dir(name)))
              for name in (*TRAINING_SETS, HELDOUT_SET)}
     held = set(seeds[HELDOUT_SET])
     for name in TRAINING_SETS:
         common = held & set(seeds[name])
         if common:
-            raise RoguesimError(f"{plan.dataset_dir(HELDOUT_SET)}: episode seed {min(common)} is also "
-                                f"in training set {plan.dataset_dir(name)}")
+            raise RoguesimError(f"{plan.dataset_dir(HELDOUT_SET)}: episode seed {min(common)} is "
+                                f"also in training set {plan.dataset_dir(name)}")
     if ONLINE_SEED in held.union(*map(set, seeds.values())):
         raise RoguesimError(f"online check seed {ONLINE_SEED} is a dataset episode seed")
     return seeds
@@ -224,6 +222,8 @@ def run_step(step: Step) -> float:
         Path(step.capture).write_text(buffer.getvalue(), encoding="utf-8")
     else:
         code = main(list(step.argv))
+    if code == 130:  # the sub-command caught Ctrl-C: stop the whole chain the same way
+        raise KeyboardInterrupt
     if code != 0:
         raise RoguesimError(f"step failed with exit status {code}: {step.command}")
     return time.perf_counter() - started
@@ -251,12 +251,12 @@ def online_check(weights: str | Path, seconds: float, seed: int = ONLINE_SEED) -
 
 def compare_weights(reproduced: Path, packaged: str) -> dict:
     """Largest absolute difference of every parameter between two weights files."""
-    from predictor import load_weights
+    from predictor import PredictorError, load_weights
     from predictor.weights_io import resolve_weights
 
     try:
         path = resolve_weights(packaged)
-    except Exception as exc:  # noqa: BLE001 - a missing packaged file is a result, not an error
+    except PredictorError as exc:  # a missing packaged file is a finding to report, not a failure
         return {"packaged": packaged, "error": str(exc)}
     a, b = load_weights(reproduced), load_weights(path)
     if a.hidden_size != b.hidden_size:
@@ -269,8 +269,9 @@ def compare_weights(reproduced: Path, packaged: str) -> dict:
 
 # ---------------------------------------------------------------------------------------- tables
 
-_NAMES = {"mnn": "MNN", "cv": "constant velocity (last step)", "cv_mean1s": "constant velocity (1 s mean)",
-          "ca": "constant acceleration", "kalman_cv": "Kalman, CV model", "kalman_ca": "Kalman, CA model"}
+_NAMES = {"mnn": "MNN", "cv": "constant velocity (last step)",
+          "cv_mean1s": "constant velocity (1 s mean)", "ca": "constant acceleration",
+          "kalman_cv": "Kalman, CV model", "kalman_ca": "Kalman, CA model"}
 
 
 def _cells(values: Sequence[float]) -> str:
@@ -296,7 +297,7 @@ def results_table(evaluation: dict, paper: dict[str, list[float]] | None = None)
 
 
 def online_table(online: dict[str, dict]) -> str:
-    """Live RMSE of each weights file in the env next to constant velocity on the same predictions."""
+    """Live RMSE of each weights file in the env beside constant velocity's."""
     first = next(iter(online.values()))
     heads = [f"{h:g} s" for h in first["horizons"]]
     lines = ["| weights | predictor | " + " | ".join(heads) + " | scored at 5 s |",
@@ -325,7 +326,8 @@ def targets(evaluation: dict) -> dict:
 
 def render_markdown(results: dict) -> str:
     """The results document: commands with times, tables, online check, reproduction check."""
-    out = [f"# roguesim reproduce ({'quick' if results['quick'] else 'full'}) in {results['out']}", "",
+    kind = "quick" if results["quick"] else "full"
+    out = [f"# roguesim reproduce ({kind}) in {results['out']}", "",
            f"Total time: {results['total_seconds']:.0f} s.", "", "## Commands", ""]
     for step in results["steps"]:
         out.append(f"- {step['title']} ({step['seconds']:.1f} s): `{step['command']}`")
@@ -333,7 +335,8 @@ def render_markdown(results: dict) -> str:
             + "; ".join(f"{k}: {len(v)} episodes" for k, v in results["seeds"].items()), ""]
     for name, evaluation in results["evaluations"].items():
         ngsim = name == "ngsim"
-        out += [f"## Weights {name!r} on {'NGSIM held-out vehicles' if ngsim else 'synthetic held-out episodes'}",
+        where = "NGSIM held-out vehicles" if ngsim else "synthetic held-out episodes"
+        out += [f"## Weights {name!r} on {where}",
                 "", results_table(evaluation, PAPER_TABLE if ngsim else None), ""]
         if not ngsim:
             t = targets(evaluation)
@@ -341,7 +344,8 @@ def render_markdown(results: dict) -> str:
                     f"{'met' if t['ratio_met'] else 'missed'}); below every baseline at 1..5 s: "
                     f"{t['below_every_baseline']}", ""]
     if results["online"]:
-        out += ["## Online (live RMSE in rogue-highway-v0)", "", online_table(results["online"]), ""]
+        out += ["## Online (live RMSE in rogue-highway-v0)", "", online_table(results["online"]),
+                ""]
     if results["comparison"]:
         out += ["## Reproduced weights vs packaged", ""]
         for name, c in results["comparison"].items():
@@ -386,7 +390,7 @@ def reproduce(out: str | Path, *, quick: bool = False, workers: int = 1,
             seeds = check_disjoint_seeds(plan)
             echo(f"    episode seeds: held-out {len(seeds[HELDOUT_SET])} episodes, none in a "
                  f"training set")
-    evaluations = {spec.name: json.loads(Path(plan.eval_path(spec.name)).read_text(encoding="utf-8"))
+    evaluations = {spec.name: json.loads(plan.eval_path(spec.name).read_text(encoding="utf-8"))
                    for spec in specs}
     online_results: dict[str, dict] = {}
     k = len(plan.steps)
@@ -399,8 +403,8 @@ def reproduce(out: str | Path, *, quick: bool = False, workers: int = 1,
             t0 = time.perf_counter()
             online_results[spec.name] = online_check(plan.weights_path(spec.name), seconds_online)
             done.append({"title": f"online check with weights {spec.name!r}",
-                         "command": f"roguesim.reproduce.online_check({str(plan.weights_path(spec.name))!r}, "
-                                    f"{seconds_online:g})",
+                         "command": f"roguesim.reproduce.online_check("
+                                    f"{str(plan.weights_path(spec.name))!r}, {seconds_online:g})",
                          "seconds": round(time.perf_counter() - t0, 2)})
     progress_line(k + 1, "tables and reproduction check")
     comparison = {} if quick else {

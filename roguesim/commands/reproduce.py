@@ -13,10 +13,11 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "reproduce", help="regenerate datasets, weights and results tables from scratch",
         description="Run the documented chain: generate the paper, large and held-out datasets, "
-                    "train every weights file (synthetic default, paper preset with both schedules, "
-                    "NGSIM), evaluate each on held-out data against the baselines, check the live "
-                    "look-ahead in the env, write results.md/results.json and compare the reproduced "
-                    "weights with the packaged ones. Prints progress and the total time.",
+                    "train every weights file (synthetic default, paper preset with both "
+                    "schedules, NGSIM), evaluate each on held-out data against the baselines, "
+                    "check the live look-ahead in the env, write results.md/results.json and "
+                    "compare the reproduced weights with the packaged ones. Prints progress and "
+                    "the total time.",
     )
     p.add_argument("--out", required=True, metavar="DIR",
                    help="output directory for datasets, weights, tables and figures")
