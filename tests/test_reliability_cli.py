@@ -250,6 +250,10 @@ CASES = [
     _render("unknown-weights", "--weights", "nope", expect=("'prediction.weights'", "no packaged weights named 'nope'")),
     _render("unknown-rogue", "--follow", "rogue:99999", "--weights", "ngsim", expect=("rogue:99999",)),
     _render("bad-size", "--size", "big", expect=("--size", "'big'")),
+    Case("reproduce-absent-ngsim", ("reproduce", "--out", "{out}/r", "--quick", "--ngsim", "{d}/absent.csv"),
+         ("absent.csv", "does not exist"), ("r",)),
+    Case("reproduce-zero-workers", ("reproduce", "--out", "{out}/r", "--quick", "--workers", "0"),
+         ("workers = 0",), ("r",)),
     Case("unknown-command", ("frobnicate",), ("invalid choice: 'frobnicate'",)),
 ]
 # Good input the loaders repair, with what they report.
@@ -346,3 +350,17 @@ def test_evaluation_counts_tracks_too_short_for_a_window(results, case):
     first = proc.stdout.splitlines()[0]
     for text in case.expect:
         assert text in first, (text, first)
+
+
+@pytest.mark.xfail(strict=True, reason="/work/notes/reliability-bugs.md, open bug O2: train reports a bad --out "
+                                       "only after training")
+def test_train_refuses_a_bad_out_path_before_training(tmp_path):
+    """`--out` into a missing directory fails at once, as the only line on stderr (no summary of a
+    load and a training that were wasted)."""
+    csv_file = write_lines(tmp_path / "ngsim.csv", ngsim_rows(range(1, 9), 100))
+    proc = subprocess.run([sys.executable, "-m", "roguesim", "train", "--ngsim", str(csv_file), "--out",
+                           str(tmp_path / "missing" / "w.npz"), "--epochs", "1", "--no-progress"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1, proc.stderr
+    assert "missing" in proc.stderr
