@@ -59,6 +59,10 @@ def select_evaluation_tracks(params: MNNParams, tracks: Sequence[Track],
     described = ""
     if test_fraction is None and seed is None and split:
         if trained_vehicles(params) & {t.vehicle for t in tracks}:
+            if float(split["test_fraction"]) <= 0.0:
+                # The weights trained on every vehicle of their data: no split to reuse, so
+                # every track is scored (and the leakage check decides whether that may run).
+                return list(tracks), "every track (the weights' split holds out no vehicle)"
             test_fraction, seed = float(split["test_fraction"]), int(split["seed"])
             described = (f"held-out vehicles of the weights' training split "
                          f"(test fraction {test_fraction:g}, seed {seed})")

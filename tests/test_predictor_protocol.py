@@ -87,3 +87,14 @@ def test_rate_mismatch_is_refused(trained):
         evaluate(params, fast)
     with pytest.raises(PredictorError, match="no tracks"):
         evaluate(params, [])
+
+
+def test_weights_trained_on_every_vehicle_score_every_track_only_with_overlap_allowed():
+    data = tracks(n=4)
+    params = train_with_split(data, TrainSettings(epochs=2), test_fraction=0.0, seed=0,
+                              sources=[{"name": "f.csv"}], progress=False)
+    chosen, how = select_evaluation_tracks(params, data)
+    assert len(chosen) == 4 and "holds out no vehicle" in how
+    with pytest.raises(PredictorError, match="leakage: 4 of the 4 evaluation vehicles"):
+        evaluate(params, chosen)
+    assert evaluate(params, chosen, allow_overlap=True).overlap_vehicles == 4
