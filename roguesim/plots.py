@@ -9,8 +9,9 @@ import numpy as np
 from roguesim.errors import RoguesimError
 
 # A stable colour per predictor so figures compare across runs.
-_COLOURS = {"mnn": "tab:red", "cv": "tab:blue", "cv_mean1s": "tab:cyan", "ca": "tab:purple",
-            "kalman_cv": "tab:green", "kalman_ca": "tab:olive"}
+# The MNN green and the truth red, as in the videos.
+_COLOURS = {"mnn": "tab:green", "cv": "tab:blue", "cv_mean1s": "tab:cyan", "ca": "tab:purple",
+            "kalman_cv": "tab:orange", "kalman_ca": "tab:olive"}
 
 
 def _per_step_rmse(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
@@ -59,7 +60,7 @@ def plot_evaluation(evaluation, path: str | Path, samples: int = 6, seed: int = 
         hist = windows.history[i] - origin
         truth = windows.future[i] - origin
         sub.plot(hist[:, 0], hist[:, 1], "k.-", ms=3, lw=1, label="history")
-        sub.plot(truth[:, 0], truth[:, 1], "g.-", ms=3, lw=1, label="truth")
+        sub.plot(truth[:, 0], truth[:, 1], "r.:", ms=3, lw=1, label="truth")
         for name in ("mnn", "cv"):
             if name in evaluation.predictions:
                 pred = evaluation.predictions[name][i] - origin
