@@ -254,6 +254,11 @@ CASES = [
          ("absent.csv", "does not exist"), ("r",)),
     Case("reproduce-zero-workers", ("reproduce", "--out", "{out}/r", "--quick", "--workers", "0"),
          ("workers = 0",), ("r",)),
+    # Paths the file system refuses.
+    Case("generate-out-under-a-file", ("generate", "--out", "{d}/good.csv/data", "--duration", "1",
+                                       "--no-progress"), ("Not a directory", "good.csv")),
+    Case("render-out-under-a-file", ("render", "--out", "{d}/good.csv/clip.mp4", "--seconds", "1", "--size",
+                                     "320x80", "--weights", "ngsim", "--no-progress"), ("good.csv",)),
     Case("unknown-command", ("frobnicate",), ("invalid choice: 'frobnicate'",)),
 ]
 # Good input the loaders repair, with what they report.
@@ -294,9 +299,15 @@ def _run(case: Case, d: Path) -> tuple[subprocess.CompletedProcess, Path]:
 
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory) -> dict[str, tuple[subprocess.CompletedProcess, Path]]:
+def inputs(tmp_path_factory) -> Path:
     d = tmp_path_factory.mktemp("inputs")
     make_inputs(d)
+    return d
+
+
+@pytest.fixture(scope="module")
+def results(inputs) -> dict[str, tuple[subprocess.CompletedProcess, Path]]:
+    d = inputs
     with ThreadPoolExecutor(max_workers=2) as pool:  # the machine has two cores
         futures = {c.name: pool.submit(_run, c, d) for c in CASES + OK_CASES + EVAL_CASES}
         return {name: f.result() for name, f in futures.items()}
@@ -364,3 +375,14 @@ def test_train_refuses_a_bad_out_path_before_training(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1, proc.stderr
     assert "missing" in proc.stderr
+
+
+def test_a_closed_stdout_ends_quietly(inputs):
+    """`roguesim evaluate ... | head -0`: the reader is gone before the table is printed."""
+    proc = subprocess.Popen([sys.executable, "-m", "roguesim", "evaluate", "--weights", str(inputs / "w-good.npz"),
+                             "--ngsim", str(inputs / "good.csv"), "--test-fraction", "1", "--allow-overlap"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc.stdout.close()
+    err = proc.stderr.read()
+    assert proc.wait(timeout=120) == 141, err
+    assert err == ""
