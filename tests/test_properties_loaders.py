@@ -149,7 +149,8 @@ def test_weights_loader_on_damaged_files(tmp_path, compressed, edits, cut):
 
 
 @FUZZ
-@given(data=st.binary(max_size=400), magic=st.sampled_from([b"", b"PK\x03\x04", b"\x93NUMPY", b"\x89PNG\r\n\x1a\n"]))
+@given(data=st.binary(max_size=400),
+       magic=st.sampled_from([b"", b"PK\x03\x04", b"\x93NUMPY", b"\x89PNG\r\n\x1a\n"]))
 @example(data=VALID_NPY[6:], magic=b"\x93NUMPY")  # found: TypeError (np.load returned an array)
 @example(data=b"IHDR", magic=b"\x89PNG\r\n\x1a\n")  # np.load's message advised unpickling
 def test_weights_loader_on_arbitrary_bytes(tmp_path, data, magic):

@@ -78,7 +78,8 @@ def _check_learned(arrays: list[np.ndarray]) -> None:
 
 @PROPS
 # The numba kernel is compiled once per hidden size (seconds each): the sizes other tests use.
-@given(params=networks(hidden=st.sampled_from([2, 6])), x=hnp.arrays(np.float64, (30, 2), elements=st.floats(-5.0, 5.0)),
+@given(params=networks(hidden=st.sampled_from([2, 6])),
+       x=hnp.arrays(np.float64, (30, 2), elements=st.floats(-5.0, 5.0)),
        eta=st.floats(0.0, 5e-5), eta_mem=st.floats(0.0, 1.0),
        hidden_weight=hnp.arrays(np.float64, (2,), elements=st.floats(0.0, 1.0)))
 def test_learning_updates_keep_coefficients_in_unit_interval(params, x, eta, eta_mem, hidden_weight):

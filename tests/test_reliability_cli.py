@@ -192,7 +192,8 @@ CASES = [
     # Weights: truncated, not a weights file at all, wrong shapes, NaN/inf, coefficients outside
     # [0, 1], a newer format version.
     _weights("truncated", "w-truncated.npz", "not a readable .npz file"),
-    _weights("picture", "w-picture.npz", "not a readable .npz file", "zip archive", refuse=("Traceback", "pickle")),
+    _weights("picture", "w-picture.npz", "not a readable .npz file", "zip archive",
+             refuse=("Traceback", "pickle")),
     _weights("random-bytes", "w-random.npz", "not a readable .npz file", refuse=("Traceback", "pickle")),
     _weights("bare-array", "w-array.npy", "not a readable .npz file"),
     _weights("wrong-shape", "w-shape.npz", "array 'W_h' has shape (4, 2), expected (3, 2)"),
@@ -209,7 +210,8 @@ CASES = [
     _render("weights-picture", "--weights", "{d}/w-picture.npz", expect=("prediction.weights", "w-picture.npz")),
     # NGSIM files: missing columns, non-numeric values, NaN, empty, no rows, not text, too short.
     _ngsim("missing-column", "ngsim-no-local-y.csv", "ngsim-no-local-y.csv", "missing column 'Local_Y'"),
-    _ngsim("non-numeric", "ngsim-text.csv", "ngsim-text.csv", "line 7", "column 'Local_Y'", "'abc' is not a number"),
+    _ngsim("non-numeric", "ngsim-text.csv", "ngsim-text.csv", "line 7", "column 'Local_Y'",
+           "'abc' is not a number"),
     _ngsim("nan", "ngsim-nan.csv", "ngsim-nan.csv", "line 9", "column 'Local_X'", "'nan' is not finite"),
     _ngsim("empty-file", "ngsim-empty.csv", "ngsim-empty.csv", "empty file"),
     _ngsim("header-only", "ngsim-header-only.csv", "ngsim-header-only.csv", "no data rows"),
@@ -247,7 +249,8 @@ CASES = [
     _generate("not-an-integer", "--episodes", "abc", expect=("--episodes", "invalid int value: 'abc'")),
     _generate("zero-workers", "--workers", "0", "--duration", "1", expect=("workers = 0",)),
     _render("zero-seconds", "--seconds", "0", expect=("--seconds 0",)),
-    _render("unknown-weights", "--weights", "nope", expect=("'prediction.weights'", "no packaged weights named 'nope'")),
+    _render("unknown-weights", "--weights", "nope",
+            expect=("'prediction.weights'", "no packaged weights named 'nope'")),
     _render("unknown-rogue", "--follow", "rogue:99999", "--weights", "ngsim", expect=("rogue:99999",)),
     _render("bad-size", "--size", "big", expect=("--size", "'big'")),
     Case("reproduce-absent-ngsim", ("reproduce", "--out", "{out}/r", "--quick", "--ngsim", "{d}/absent.csv"),
@@ -263,8 +266,8 @@ CASES = [
 ]
 # Good input the loaders repair, with what they report.
 OK_CASES = [
-    Case("ngsim-duplicates-dropped-with-a-count", ("train", "--ngsim", "{d}/duplicates.csv", "--out", "{out}/w.npz",
-                                                   "--epochs", "1", "--no-progress", "--seed", "4"),
+    Case("ngsim-duplicates-dropped-with-a-count", ("train", "--ngsim", "{d}/duplicates.csv", "--out",
+                                                   "{out}/w.npz", "--epochs", "1", "--no-progress", "--seed", "4"),
          ("850 rows, 50 duplicate rows dropped",)),
     Case("ngsim-unsorted", ("train", "--ngsim", "{d}/unsorted.csv", "--out", "{out}/w.npz", "--epochs", "1",
                             "--no-progress", "--seed", "4"), ("8 tracks from 8 vehicles",)),

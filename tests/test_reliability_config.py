@@ -49,7 +49,8 @@ def message(env_id: str, config: dict) -> str:
     ({"vehicle_mix": {"car": math.nan}}, ("'vehicle_mix.car' = nan",)),
     ({"rogue": {"zigzag": {"amplitude": [0.5, math.nan]}}}, ("'rogue.zigzag.amplitude'",)),
     # unknown behaviour names and keys, with the nearest suggestion
-    ({"rogue": {"behaviours": {"zigzg": 1.0}}}, ("'rogue.behaviours.zigzg'", "did you mean 'rogue.behaviours.zigzag'")),
+    ({"rogue": {"behaviours": {"zigzg": 1.0}}},
+     ("'rogue.behaviours.zigzg'", "did you mean 'rogue.behaviours.zigzag'")),
     ({"rogue": {"behaviours": {"drunk": 1.0}}}, ("unknown config key 'rogue.behaviours.drunk'",)),
     ({"rogue": {"tailgater": {}}}, ("'rogue.tailgater'", "did you mean 'rogue.tailgating'")),
     ({"rogues_count": 5}, ("unknown config key 'rogues_count'", "did you mean 'rogue_vehicles_count'")),
