@@ -69,7 +69,7 @@ def sizes(env: envs.RogueHighwayEnv) -> dict[str, float]:
         "objects": len(road.objects),
         "history": sum(len(getattr(v, "history", ())) for v in road.vehicles),
         "collisions": len(env.collisions),
-        "crashed_ids": len(env._crashed_ids),
+        "crashed_ids": len(env._crash_times),
         "pred_slots": op.capacity if op is not None else 0,
         "pred_kib": (op.nbytes() // 1024) if op is not None else 0,
         "py_objects": len(gc.get_objects()),

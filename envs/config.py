@@ -91,6 +91,9 @@ def scenario_defaults() -> dict:
         "speed_limit": 30.0,  # [m/s]
         "traffic_length": 1200.0,  # stretch of road centred on the ego that holds the traffic [m]
         "recycle_margin": 50.0,  # how far beyond that stretch a vehicle goes before it is recycled [m]
+        # A wreck (not the ego) standing longer than this is towed and recycled [s]; None: never.
+        # Longer than a 60 s episode, so the paper's episodes are unchanged; long runs keep flowing.
+        "wreck_clear_time": 60.0,
         "vehicle_mix": default_vehicle_mix(),
         "rogue": default_rogue_config(),
         "fast": True,  # False: highway-env's stock Road, lanes, IDMVehicle and Kinematics observation
@@ -192,6 +195,8 @@ def validate(config: Mapping) -> None:
         _fail("traffic_length", length, "must be positive")
     if _number("recycle_margin", config["recycle_margin"]) < 0:
         _fail("recycle_margin", config["recycle_margin"], "must be >= 0")
+    if config["wreck_clear_time"] is not None and _number("wreck_clear_time", config["wreck_clear_time"]) <= 0:
+        _fail("wreck_clear_time", config["wreck_clear_time"], "must be positive (or None: never)")
     capacity = lanes * int(length // SLOT_LENGTH)
     if normal + rogue + 1 > capacity:
         key = "rogue_vehicles_count" if rogue > capacity - 1 else "normal_vehicles_count"

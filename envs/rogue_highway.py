@@ -55,7 +55,7 @@ class RogueHighwayEnv(HighwayEnv):
         self.online_predictor = None
         self.collisions: list[dict] = []
         self._step_collisions: list[dict] = []
-        self._crashed_ids: set[int] = set()
+        self._crash_times: dict[int, float] = {}  # vehicle_id -> time of its crash, vehicles on the road
         self._next_vehicle_id = 1
         super().__init__(config, render_mode)
 
@@ -126,7 +126,7 @@ class RogueHighwayEnv(HighwayEnv):
     def _create_vehicles(self) -> None:
         """Place the ego and the traffic on regular per-lane slots (jittered) around the ego."""
         cfg, rng = self.config, self.np_random
-        self.collisions, self._step_collisions, self._crashed_ids = [], [], set()
+        self.collisions, self._step_collisions, self._crash_times = [], [], {}
         self._next_vehicle_id = 1
         lanes = cfg["lanes_count"]
         n_other = cfg["normal_vehicles_count"] + cfg["rogue_vehicles_count"]
@@ -224,7 +224,7 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _record_collisions(self) -> None:
         """Append a record for every vehicle whose crashed flag went up during the last tick."""
-        new = [v for v in self.road.vehicles if v.crashed and v.vehicle_id not in self._crashed_ids]
+        new = [v for v in self.road.vehicles if v.crashed and v.vehicle_id not in self._crash_times]
         if not new:
             return
         crashed = [v for v in self.road.vehicles if v.crashed]
@@ -243,7 +243,7 @@ class RogueHighwayEnv(HighwayEnv):
                 "speed": float(v.speed),
                 "other_id": other.vehicle_id if other is not None else -1,
             }
-            self._crashed_ids.add(v.vehicle_id)
+            self._crash_times[v.vehicle_id] = t
             self.collisions.append(record)
             self._step_collisions.append(record)
 
@@ -259,6 +259,7 @@ class RogueHighwayEnv(HighwayEnv):
         vehicles = self.road.vehicles
         dx = np.fromiter((v.position[0] for v in vehicles), dtype=np.float64, count=len(vehicles)) - ego_x
         leaving = [vehicles[i] for i in np.flatnonzero(np.abs(dx) > limit) if vehicles[i] is not ego]
+        leaving += self._wrecks_to_clear(set(map(id, leaving)))
         if not leaving:
             return
         table = self._lane_table()
@@ -274,9 +275,24 @@ class RogueHighwayEnv(HighwayEnv):
             new = self._make_vehicle(old.behaviour, old.vehicle_class, lane_id, edge, speed, target)
             self.road.vehicles.append(new)
             removed.add(id(old))
+            self._crash_times.pop(old.vehicle_id, None)
             table = self._lane_table()
         if removed:
             self.road.vehicles = [v for v in self.road.vehicles if id(v) not in removed]
+
+    def _wrecks_to_clear(self, skip: set[int]) -> list[Vehicle]:
+        """Crashed vehicles (not the ego) that have stood longer than `wreck_clear_time`.
+
+        Without this, wrecks inside the traffic stretch stay forever: once they block every lane
+        ahead of the ego, the ego stops and nothing ever leaves the stretch again (gridlock).
+        """
+        clear_after = self.config["wreck_clear_time"]
+        if clear_after is None:
+            return []
+        now = self.steps * self.sim_dt
+        return [v for v in self.road.vehicles
+                if v.crashed and v is not self.vehicle and id(v) not in skip
+                and now - self._crash_times.get(v.vehicle_id, now) > clear_after]
 
     def _lane_table(self) -> np.ndarray:
         """Rows of x, lane id, target lane id, length, speed, crashed for every vehicle."""

@@ -12,11 +12,9 @@ import pytest
 import envs
 
 
-@pytest.mark.xfail(strict=True, reason="/work/notes/reliability-bugs.md, open bug O1: crashed vehicles never "
-                                       "leave the road, so long episodes gridlock")
 def test_traffic_still_flows_after_two_and_a_half_minutes():
-    """Seed 3 at the default density: by 2 min every lane near the ego is blocked by crashed cars
-    that are never cleared (the ego, stuck behind them, keeps them inside the recycling window)."""
+    """Seed 3 at the default density: without wreck clearing, by 2 min every lane near the ego was
+    blocked by crashed cars that never left (the ego, stuck behind them, kept them in the stretch)."""
     env = envs.RogueHighwayEnv(config={"ego_autopilot": True, "terminate_on_ego_crash": False, "duration": 200,
                                        "prediction": False})
     env.reset(seed=3)
@@ -29,4 +27,28 @@ def test_traffic_still_flows_after_two_and_a_half_minutes():
     assert mean_speed > 5.0, f"mean speed {mean_speed:.1f} m/s: the traffic has stopped"
     assert env.vehicle.speed > 1.0, "the ego is stuck"
     assert env._next_vehicle_id - created > 20, "hardly any vehicle was recycled in the last 30 s"
+    env.close()
+
+
+@pytest.mark.parametrize("clear_after", [1.0, None])
+def test_wrecks_are_towed_after_wreck_clear_time(clear_after):
+    env = envs.RogueHighwayEnv(config={"ego_autopilot": True, "terminate_on_ego_crash": False,
+                                       "normal_vehicles_count": 10, "rogue_vehicles_count": 2,
+                                       "wreck_clear_time": clear_after, "prediction": False})
+    env.reset(seed=1)
+    # The vehicle nearest the ego, so that recycling by distance cannot be what removes it.
+    wreck = min((v for v in env.road.vehicles if v is not env.vehicle),
+                key=lambda v: abs(v.position[0] - env.vehicle.position[0]))
+    wreck.crashed = True
+    env.step(1)
+    assert wreck.vehicle_id in env._crash_times
+    for _ in range(30):  # 1.5 s
+        env.step(1)
+    on_road = {v.vehicle_id for v in env.road.vehicles}
+    if clear_after is None:
+        assert wreck.vehicle_id in on_road
+    else:
+        assert wreck.vehicle_id not in on_road and wreck.vehicle_id not in env._crash_times
+        assert len(env.road.vehicles) == 13  # replaced: the count stays
+    assert [r["vehicle_id"] for r in env.collisions] == [wreck.vehicle_id]
     env.close()
