@@ -56,6 +56,17 @@ def resolve_weights(path_or_name: str | os.PathLike | None) -> Path:
     return path
 
 
+def check_weights_path(path: str | os.PathLike) -> Path:
+    """The directory a weights file at `path` would be written to; PredictorError if it cannot be."""
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise PredictorError(f"weights {path}: directory {directory} does not exist")
+    if path.is_dir():
+        raise PredictorError(f"weights {path}: is a directory, not a file name")
+    return directory
+
+
 def save_weights(params: MNNParams, path: str | os.PathLike) -> Path:
     """Write `params` to `path` atomically (a temporary file in the same directory, then rename)."""
     path = Path(path)
@@ -71,9 +82,7 @@ def save_weights(params: MNNParams, path: str | os.PathLike) -> Path:
         a=np.array(params.a), dt=np.array(params.dt),
         hidden_size=np.array(params.hidden_size, dtype=np.int64), meta=np.array(meta_text),
     )
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise PredictorError(f"weights {path}: directory {directory} does not exist")
+    directory = check_weights_path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as fh:

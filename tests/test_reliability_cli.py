@@ -126,9 +126,8 @@ def make_inputs(d: Path) -> None:
     (d / "ds-empty").mkdir()
     (d / "ds-other-files").mkdir()
     (d / "ds-other-files" / "notes.txt").write_text("not a dataset")
-    dataset_dir(d / "ds-good", frames=200)
     dataset_dir(d / "ds-short", frames=100)
-    mixed = d / "ds-mixed"  # an 8 s episode (6 vehicles) and a 5 s one (6 more)
+    mixed = d / "ds-mixed"  # a 10 s episode (6 vehicles) and a 5 s one (6 more)
     dataset_dir(mixed, frames=200)
     short = dataset.synthetic_table(episode=1, frames=100, n_vehicles=6)
     dataset.write_episode(mixed, 1, short, {"seed": 6, "dt": 0.05}, "csv")
@@ -366,8 +365,6 @@ def test_evaluation_counts_tracks_too_short_for_a_window(results, case):
         assert text in first, (text, first)
 
 
-@pytest.mark.xfail(strict=True, reason="/work/notes/reliability-bugs.md, open bug O2: train reports a bad --out "
-                                       "only after training")
 def test_train_refuses_a_bad_out_path_before_training(tmp_path):
     """`--out` into a missing directory fails at once, as the only line on stderr (no summary of a
     load and a training that were wasted)."""

@@ -93,6 +93,9 @@ def run(args: argparse.Namespace) -> int:
     from predictor import save_weights
     from predictor.protocol import train_with_split
     from predictor.train import TrainSettings
+    from predictor.weights_io import check_weights_path
+
+    check_weights_path(args.out)  # before loading and training, not after
 
     settings = TrainSettings(
         hidden=args.hidden, eta=args.eta, eta_mem=args.eta_mem, epochs=args.epochs,
