@@ -49,6 +49,7 @@ slots grows only with the largest number of rogue vehicles on the road at once.
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import os
 from dataclasses import dataclass
@@ -140,17 +141,16 @@ def _rollout_positions_numpy(params: MNNParams, state: MNNState, origin: np.ndar
     return out
 
 
-_NUMBA_KERNEL: Callable | None = None
-
-
+@functools.cache
 def _numba_kernel() -> Callable:
-    """Compile (once per process; cached on disk) the fused roll-out-to-positions kernel."""
-    global _NUMBA_KERNEL
-    if _NUMBA_KERNEL is None:
-        import numba
+    """The fused roll-out-to-positions kernel, compiled once per process.
 
-        _NUMBA_KERNEL = numba.njit(cache=True, fastmath=False, nogil=True)(_rollout_kernel)
-    return _NUMBA_KERNEL
+    Not cached on disk (numba's `cache=True`): its files land in site-packages, outlive
+    `pip uninstall` and then shadow a later editable install of `envs`.
+    """
+    import numba
+
+    return numba.njit(fastmath=False, nogil=True)(_rollout_kernel)
 
 
 def _rollout_kernel(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, scale,  # type: ignore[no-untyped-def]
