@@ -33,9 +33,7 @@ import numpy as np
 
 from roguesim.errors import RoguesimError
 
-# The NGSIM dev sample, next to the repository (../shared/data/ngsim-us101/).
-DEFAULT_NGSIM = (Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101"
-                 / "us101-dev.csv")
+
 
 # Datasets: (name, `roguesim generate` options). Base seeds: paper 0, large 1, held-out 1000.
 DATASETS: dict[str, tuple[str, ...]] = {
@@ -57,7 +55,7 @@ HELDOUT_SET = "heldout"
 
 # Every training option spelled out, so a later change of the defaults cannot change what these
 # commands produce. The project's default schedule (measured on the validation episodes, see
-# /work/notes/results-readme.md): per-axis scaling, metric hidden error, interleaved epochs.
+# docs/results.md): per-axis scaling, metric hidden error, interleaved epochs.
 DEFAULT_TRAIN = ("--schedule", "interleaved", "--epochs", "1000", "--eta", "3e-05",
                  "--eta-mem", "0.1", "--hidden", "6", "--normalise", "axis",
                  "--hidden-error", "metric", "--activation-factor", "10", "--warmup", "10",
@@ -131,7 +129,7 @@ class Plan:
     out: Path
     quick: bool = False
     workers: int = 1
-    ngsim: Path | None = DEFAULT_NGSIM
+    ngsim: Path | None = None
     progress: bool = False
     steps: list[Step] = field(default_factory=list)
 
@@ -358,14 +356,17 @@ def render_markdown(results: dict) -> str:
 # ---------------------------------------------------------------------------------------- driver
 
 def reproduce(out: str | Path, *, quick: bool = False, workers: int = 1,
-              ngsim: str | Path | None = DEFAULT_NGSIM, online: bool = True,
+              ngsim: str | Path | None = None, online: bool = True,
               progress: bool = False, echo: Callable[[str], None] | None = None) -> dict:
     """Run the whole chain into `out`; returns (and writes) the results. Prints progress lines."""
     echo = echo or (lambda line: print(line, file=sys.stderr, flush=True))
-    if ngsim is not None and not Path(ngsim).is_file():
-        raise RoguesimError(f"NGSIM file {ngsim} does not exist (pass --ngsim FILE or --no-ngsim)")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise RoguesimError(f"workers = {workers!r}: must be an integer >= 1")
+    if ngsim is not None and not Path(ngsim).is_file():
+        raise RoguesimError(f"NGSIM file {ngsim} does not exist (pass an NGSIM trajectory CSV, or leave "
+                            f"--ngsim out to skip the NGSIM weights)")
+    if ngsim is None:
+        echo("NGSIM: no --ngsim FILE given, so the NGSIM weights and table are skipped")
     plan = Plan(Path(out), quick=quick, workers=workers,
                 ngsim=None if ngsim is None else Path(ngsim), progress=progress)
     for sub in ("weights", "eval"):

@@ -115,10 +115,14 @@ def test_packaged_weights_match_the_documented_commands():
 
 
 def test_dry_run_lists_commands_and_bad_ngsim_path_is_one_line(tmp_path, capsys):
-    assert main(["reproduce", "--out", str(tmp_path / "r"), "--dry-run"]) == 0
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--dry-run", "--ngsim", "us101.csv"]) == 0
     commands = capsys.readouterr().out.splitlines()
     assert commands[0].startswith("roguesim generate") and "--episodes 16" in commands[1]
     assert sum(c.startswith("roguesim train") for c in commands) == len(rp.WEIGHTS)
+    assert main(["reproduce", "--out", str(tmp_path / "r"), "--dry-run"]) == 0  # no NGSIM file given
+    commands = capsys.readouterr().out.splitlines()
+    assert sum(c.startswith("roguesim train") for c in commands) == len(rp.WEIGHTS) - 1
+    assert not any("--ngsim" in c for c in commands)
     assert not (tmp_path / "r").exists()
     code = main(["reproduce", "--out", str(tmp_path / "r"), "--quick", "--ngsim",
                  str(tmp_path / "missing.csv")])

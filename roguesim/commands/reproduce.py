@@ -8,8 +8,6 @@ import sys
 
 def add_parser(subparsers) -> None:
     """Register `reproduce` and its options."""
-    from roguesim.reproduce import DEFAULT_NGSIM
-
     p = subparsers.add_parser(
         "reproduce", help="regenerate datasets, weights and results tables from scratch",
         description="Run the documented chain: generate the paper, large and held-out datasets, "
@@ -25,9 +23,9 @@ def add_parser(subparsers) -> None:
                    help="tiny datasets and a few epochs: checks the chain in well under a minute")
     p.add_argument("--workers", type=int, default=1, metavar="W",
                    help="generate: parallel worker processes (1)")
-    p.add_argument("--ngsim", default=str(DEFAULT_NGSIM), metavar="FILE",
-                   help=f"NGSIM trajectory file for the NGSIM weights ({DEFAULT_NGSIM})")
-    p.add_argument("--no-ngsim", action="store_true", help="skip the NGSIM weights and table")
+    p.add_argument("--ngsim", default=None, metavar="FILE",
+                   help="NGSIM trajectory CSV for the NGSIM weights and table (without it they are skipped)")
+    p.add_argument("--no-ngsim", action="store_true", help="skip the NGSIM weights and table (the default)")
     p.add_argument("--no-online", action="store_true", help="skip the live check in the env")
     p.add_argument("--dry-run", action="store_true", help="print the commands and stop")
     p.add_argument("--progress", action="store_true", help="show the sub-commands' progress bars")
