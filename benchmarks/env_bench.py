@@ -1,6 +1,6 @@
 """Steps per second of rogue-highway-v0: stock highway-env classes vs the fast road, and fast-path scaling.
 
-    /work/venv/bin/python benchmarks/env_bench.py [--stock-steps 200] [--fast-steps 600] [--repeats 3]
+    python benchmarks/env_bench.py [--stock-steps 200] [--fast-steps 600] [--repeats 3]
 
 Both variants run the same scenario and seed (ego on autopilot, Kinematics observation computed every
 step), interleaved and repeated; the best run of each is reported, which is the least disturbed by

@@ -2,7 +2,7 @@
 throughput (rows/s, episodes/s) with 1 and 2 worker processes, measured side by side in one run.
 
     python benchmarks/generate_bench.py formats      # synthetic paper-sized episodes, no simulator
-    python benchmarks/generate_bench.py formats --from /work/data/paper   # a generated episode
+    python benchmarks/generate_bench.py formats --from data/paper   # a generated episode
     python benchmarks/generate_bench.py generate     # the real scenario, 1 vs 2 workers
     python benchmarks/generate_bench.py              # both
 """
@@ -27,7 +27,7 @@ from roguesim import dataset
 
 
 def _best(fn: Callable[[], object], repeat: int) -> float:
-    """Best wall time of `repeat` calls (the least disturbed by the other helpers' processes)."""
+    """Best wall time of `repeat` calls (the least disturbed by other processes)."""
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()

@@ -1,6 +1,6 @@
 """Step time of rogue-highway-v0 with and without online MNN prediction (20 rogue vehicles), side by side.
 
-    /work/venv/bin/python benchmarks/online_bench.py [--steps 600] [--repeats 3] [--weights ngsim]
+    python benchmarks/online_bench.py [--steps 600] [--repeats 3] [--weights ngsim]
 
 One process, same scenario and seed for every variant: the fast road, 80 normal + 20 rogue vehicles
 + the ego on autopilot, 20 Hz, Kinematics observation every step. Variants, interleaved and

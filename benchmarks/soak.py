@@ -1,6 +1,6 @@
 """Soak run: one simulated hour of rogue-highway-v0 with online MNN prediction; memory must stay flat.
 
-    nice -n 10 /work/venv/bin/python benchmarks/soak.py [--minutes 60] [--episode-minutes M]
+    nice -n 10 python benchmarks/soak.py [--minutes 60] [--episode-minutes M]
         [--every 1] [--seed 0] [--weights NAME_OR_PATH]
 
 `--minutes` simulated minutes (72,000 steps at 20 Hz for the hour) of the default scenario (80

@@ -1,5 +1,7 @@
 """Track container, the NGSIM loader on small files the tests write, windows and the split."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -97,8 +99,13 @@ def test_loader_refuses_missing_empty_and_all_short(tmp_path):
     assert len(load_ngsim(path, min_duration=2.0).tracks) == 2
 
 
+# The project's NGSIM dev sample lies beside the repository (never inside it); skipped elsewhere.
+DEV_SAMPLE = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
+
+
+@pytest.mark.skipif(not DEV_SAMPLE.is_file(), reason="NGSIM dev sample not beside the repository")
 def test_reads_the_shared_dev_sample():
-    data = load_ngsim("/work/shared/data/ngsim-us101/us101-dev.csv")
+    data = load_ngsim(DEV_SAMPLE)
     assert data.rows == 26792 and data.duplicate_rows == 0
     assert len(data.tracks) + data.skipped_short >= 373
     assert min(len(t) for t in data.tracks) >= 80

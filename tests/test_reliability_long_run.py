@@ -1,7 +1,7 @@
 """Long episodes: the traffic must keep flowing (the soak and overnight generation rely on it).
 
 Memory over a simulated hour is measured on demand by benchmarks/soak.py (figures in
-/work/notes/reliability-readme.md); here only what a unit test can afford to watch.
+the README, "Errors and guarantees"); here only what a unit test can afford to watch.
 """
 
 from __future__ import annotations
