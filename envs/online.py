@@ -29,7 +29,7 @@ slot, and a recycled vehicle has a new id, so states never mix. A vehicle is *re
 60 positions at 20 Hz, 30 at 10 Hz): at that moment its look-ahead equals the weights' own
 offline forecast (`mnn_forecast`) from those positions (tests/test_online.py). Before that it is
 tracked and its state runs, but it has no look-ahead: `ready` is False and its rows of `positions`
-hold its current position at every offset (a placeholder that stays inside the scene; always use
+hold its current position at every offset (a stand-in that stays inside the scene; always use
 `ready`). No NaN is ever reported, so infos compare equal under gymnasium's determinism checks.
 After readiness the memory keeps running (the deployment the paper describes): it is not
 restarted per 3 s window as in the offline evaluation, so later look-aheads depend on everything
@@ -402,7 +402,7 @@ class OnlinePredictor:
         if n_ready == len(ids):
             out = look if n_ready else np.zeros((0, self.n_out, 2))
         else:
-            out = np.repeat(positions[:, None, :], self.n_out, axis=1)  # not-ready placeholder
+            out = np.repeat(positions[:, None, :], self.n_out, axis=1)  # not ready: the current position as a stand-in
             if n_ready:
                 out[ready] = look
         if self.accuracy_enabled:
