@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from roguesim.commands.train import load_training_tracks
+from roguesim.commands.train import add_track_source_arguments, load_training_tracks
 
 
 def add_parser(subparsers) -> None:
@@ -17,11 +17,7 @@ def add_parser(subparsers) -> None:
     )
     p.add_argument("--weights", default="synthetic", metavar="W",
                    help="weights file, or a packaged name (synthetic, ngsim); default synthetic")
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--ngsim", metavar="FILE", help="NGSIM trajectory file")
-    src.add_argument("--data", metavar="DIR", help="dataset written by `roguesim generate`")
-    p.add_argument("--all-vehicles", action="store_true",
-                   help="with --data: every vehicle, not only the rogue ones")
+    add_track_source_arguments(p)
     p.add_argument("--min-duration", type=float, default=None, metavar="S",
                    help="with --ngsim: skip track parts shorter than S seconds when loading "
                         "(default: what the weights were trained with, so the split matches)")

@@ -13,6 +13,15 @@ from roguesim.errors import RoguesimError
 NGSIM_MIN_DURATION = 0.0
 
 
+def add_track_source_arguments(p: argparse.ArgumentParser) -> None:
+    """`--ngsim FILE | --data DIR` and `--all-vehicles`, as `load_training_tracks` reads them."""
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--ngsim", metavar="FILE", help="NGSIM trajectory file (CSV layout or .txt)")
+    src.add_argument("--data", metavar="DIR", help="dataset written by `roguesim generate`")
+    p.add_argument("--all-vehicles", action="store_true",
+                   help="with --data: every vehicle, not only the rogue ones")
+
+
 def add_parser(subparsers) -> None:
     """Register `train` and its options."""
     from predictor.train import HIDDEN_ERRORS, NORMALISATIONS, SCHEDULES, TrainSettings
@@ -23,11 +32,7 @@ def add_parser(subparsers) -> None:
         description="Train the MNN with the paper's per-sample rule on the training vehicles of a "
                     "seeded vehicle-level split; the weights file records the split.",
     )
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--ngsim", metavar="FILE", help="NGSIM trajectory file (CSV layout or .txt)")
-    src.add_argument("--data", metavar="DIR", help="dataset written by `roguesim generate`")
-    p.add_argument("--all-vehicles", action="store_true",
-                   help="with --data: use every vehicle, not only the rogue ones")
+    add_track_source_arguments(p)
     p.add_argument("--min-duration", type=float, default=NGSIM_MIN_DURATION, metavar="S",
                    help="with --ngsim: skip track parts shorter than S seconds "
                         f"({NGSIM_MIN_DURATION:g}: train on every part; windows still need 8 s)")
