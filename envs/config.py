@@ -209,15 +209,22 @@ def validate(config: Mapping) -> None:
     _validate_rogue(config["rogue"], rogue)
 
 
+def _validate_shares(key: str, shares: Any, known: Any, expected: str) -> float:
+    """Check a mapping of known names to non-negative numbers; returns their sum."""
+    if not isinstance(shares, Mapping):
+        _fail(key, shares, f"expected a mapping of {expected}")
+    for name, share in shares.items():
+        if name not in known:
+            _unknown(f"{key}.{name}", [f"{key}.{k}" for k in known])
+        if _number(f"{key}.{name}", share) < 0:
+            _fail(f"{key}.{name}", share, "must be >= 0")
+    return sum(float(s) for s in shares.values())
+
+
 def _validate_mix(mix: Any) -> None:
-    if not isinstance(mix, Mapping) or not mix:
+    if isinstance(mix, Mapping) and not mix:
         _fail("vehicle_mix", mix, "expected a mapping of vehicle class to share")
-    for name, share in mix.items():
-        if name not in VEHICLE_CLASSES:
-            _unknown(f"vehicle_mix.{name}", [f"vehicle_mix.{k}" for k in VEHICLE_CLASSES])
-        if _number(f"vehicle_mix.{name}", share) < 0:
-            _fail(f"vehicle_mix.{name}", share, "must be >= 0")
-    if sum(float(s) for s in mix.values()) <= 0:
+    if _validate_shares("vehicle_mix", mix, VEHICLE_CLASSES, "vehicle class to share") <= 0:
         _fail("vehicle_mix", dict(mix), "the shares must not all be zero")
 
 
@@ -225,14 +232,8 @@ def _validate_rogue(rogue: Any, count: int) -> None:
     if not isinstance(rogue, Mapping):
         _fail("rogue", rogue, "expected a mapping")
     weights = rogue["behaviours"]
-    if not isinstance(weights, Mapping):
-        _fail("rogue.behaviours", weights, "expected a mapping of behaviour name to weight")
-    for name, w in weights.items():
-        if name not in BEHAVIOURS:
-            _unknown(f"rogue.behaviours.{name}", [f"rogue.behaviours.{b}" for b in BEHAVIOURS])
-        if _number(f"rogue.behaviours.{name}", w) < 0:
-            _fail(f"rogue.behaviours.{name}", w, "must be >= 0")
-    if count and sum(float(w) for w in weights.values()) <= 0:
+    total = _validate_shares("rogue.behaviours", weights, BEHAVIOURS, "behaviour name to weight")
+    if count and total <= 0:
         _fail("rogue.behaviours", dict(weights), "the weights must not all be zero when there are rogue vehicles")
     color = rogue["color"]
     if not (
