@@ -68,6 +68,14 @@ def _alive(pid: int) -> bool:
     return state != "Z"
 
 
+def _still_alive(pids: list[int], within: float = 10.0) -> list[int]:
+    """The processes among `pids` still running after up to `within` seconds (exiting takes a moment)."""
+    deadline = time.monotonic() + within
+    while (alive := [pid for pid in pids if _alive(pid)]) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    return alive
+
+
 def _check_only_complete_episodes(out: Path, allow_hidden: bool) -> int:
     listed = dataset.list_episodes(out)
     for info in listed:
@@ -109,7 +117,7 @@ def test_sigint_with_workers_stops_them(tmp_path, reference):
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=60)
     assert proc.returncode == 130
-    assert not [pid for pid in workers if _alive(pid)]
+    assert not _still_alive(workers)
     done = _check_only_complete_episodes(out, allow_hidden=False)
     assert done < EPISODES
     resumed = subprocess.run([sys.executable, "-m", "roguesim", "generate", "--out", str(out), "--workers", "2",
@@ -128,11 +136,8 @@ def test_sigkill_then_resume(tmp_path, reference):
     proc.kill()
     proc.communicate(timeout=60)
     assert proc.returncode == -signal.SIGKILL
-    deadline = time.monotonic() + 10
     # The workers die with their parent (PR_SET_PDEATHSIG), so nothing runs on behind our back.
-    while [pid for pid in workers if _alive(pid)] and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert not [pid for pid in workers if _alive(pid)]
+    assert not _still_alive(workers)
     done = _check_only_complete_episodes(out, allow_hidden=True)
     assert 3 <= done < EPISODES
     generate_dataset(out, SETTINGS, resume=True, progress=False)
