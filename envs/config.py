@@ -43,6 +43,7 @@ VEHICLE_CLASSES: dict[str, VehicleClass] = {
 }
 
 BEHAVIOURS: tuple[str, ...] = ("zigzag", "cutin", "speeding", "tailgating")
+ENGINES: tuple[str, ...] = ("arrays", "objects")
 
 # Longest vehicle plus clearance: the road length one vehicle needs in a lane at spawn time.
 SLOT_LENGTH = max(c.length for c in VEHICLE_CLASSES.values()) + 2.0  # [m]
@@ -103,7 +104,10 @@ def scenario_defaults() -> dict:
         "wreck_clear_time": 10.0,
         "vehicle_mix": default_vehicle_mix(),
         "rogue": default_rogue_config(),
-        "fast": True,  # False: highway-env's stock Road, lanes, IDMVehicle and Kinematics observation
+        # "arrays": the traffic in arrays stepped by compiled kernels (envs.array_road); "objects": one
+        # highway-env vehicle object per car (envs.vehicles), the reference engine.
+        "engine": "objects",
+        "fast": True,  # objects engine only; False: highway-env's stock Road, lanes, IDMVehicle, Kinematics
         "prediction": None,  # online-prediction settings, read by envs.online
         # Conflict warnings from the look-aheads (envs.conflict_warnings) in info["conflicts"]:
         # predicted bodies within this bumper-to-bumper gap [m]; None: no warnings.
@@ -202,6 +206,8 @@ def validate(config: Mapping) -> None:
     for key in ("ego_autopilot", "terminate_on_ego_crash", "fast"):
         if not isinstance(config[key], bool):
             _fail(key, config[key], "expected true or false")
+    if config["engine"] not in ENGINES:
+        _fail("engine", config["engine"], f"expected one of {', '.join(map(repr, ENGINES))}")
     if _number("speed_limit", config["speed_limit"]) <= 0:
         _fail("speed_limit", config["speed_limit"], "must be positive")
     length = _number("traffic_length", config["traffic_length"])

@@ -7,7 +7,9 @@ from highway_env.envs.common.observation import KinematicObservation
 from highway_env.road.lane import AbstractLane
 from highway_env.vehicle.kinematics import Vehicle
 
+from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.fast_road import FastStraightLane
+from roguesim.envs.traffic_arrays import F_HEADING, F_SPEED, F_X, F_Y
 
 # Features this path computes; any other feature falls back to the stock (pandas) path.
 _FEATURES = {"presence", "x", "y", "vx", "vy", "heading", "cos_h", "sin_h"}
@@ -33,17 +35,25 @@ class FastKinematicObservation(KinematicObservation):
         if not self._covered():
             return super().observe()
         observer = self.observer_vehicle
-        vehicles = self.env.road.vehicles
+        road = self.env.road
+        if isinstance(road, ArrayRoad) and road.objects_vehicles and observer is road.objects_vehicles[0]:
+            # The array engine: the state of every row at once, no vehicle objects.
+            rows = road.traffic.alive_rows()
+            state = road.traffic.f[rows][:, (F_X, F_Y, F_HEADING, F_SPEED)]
+            positions, me = state[:, :2], 0  # row 0, the observer, comes first
+        else:
+            vehicles = road.vehicles
+            state = None
+            positions = np.array([v.position for v in vehicles], dtype=np.float64).reshape(len(vehicles), 2)
+            me = next((k for k, v in enumerate(vehicles) if v is observer), None)
         # Road.close_objects_to: within PERCEPTION_DISTANCE, ahead unless see_behind,
         # sorted by |lane distance|.
-        positions = np.array([v.position for v in vehicles], dtype=np.float64).reshape(len(vehicles), 2)
-        me = next((k for k, v in enumerate(vehicles) if v is observer), None)
         if me is None:
             origin = np.asarray(observer.position, dtype=np.float64)
-            others = np.arange(len(vehicles))
+            others = np.arange(len(positions))
         else:
             origin = positions[me]
-            others = np.delete(np.arange(len(vehicles)), me)
+            others = np.delete(np.arange(len(positions)), me)
         delta = positions[others] - origin
         dist = np.sqrt(np.vecdot(delta, delta))  # == np.linalg.norm row by row (fused dot)
         lane = observer.lane
@@ -54,9 +64,12 @@ class FastKinematicObservation(KinematicObservation):
         idx = np.flatnonzero(keep)
         if self.order == "sorted":
             idx = idx[np.argsort(np.abs(lane_dist[idx]), kind="stable")]
-        chosen = [vehicles[k] for k in others[idx[: self.vehicles_count - 1]]]
-        table = self._table([observer] + chosen)
-        if chosen and not self.absolute:
+        chosen = others[idx[: self.vehicles_count - 1]]
+        if state is None:
+            table = self._table([observer] + [vehicles[k] for k in chosen])
+        else:
+            table = self._state_table(state[np.concatenate(([me], chosen))])
+        if len(chosen) and not self.absolute:
             table[1:, :4] -= table[0, :4]
         columns = {
             "x": table[:, 0],
@@ -76,12 +89,17 @@ class FastKinematicObservation(KinematicObservation):
             self.env.np_random.shuffle(obs[1:])
         return obs.astype(np.float32)  # KinematicObservation.space() dtype (building the Box costs ~40 us)
 
-    @staticmethod
-    def _table(objects: list) -> np.ndarray:
+    @classmethod
+    def _table(cls, objects: list) -> np.ndarray:
         """Rows of x, y, vx, vy, heading, cos_h, sin_h as Vehicle.to_dict gives them."""
         state = np.array(
             [(o.position[0], o.position[1], o.heading, o.speed) for o in objects], dtype=np.float64
         ).reshape(len(objects), 4)
+        return cls._state_table(state)
+
+    @staticmethod
+    def _state_table(state: np.ndarray) -> np.ndarray:
+        """_table from rows of x, y, heading, speed."""
         cos_h, sin_h = np.cos(state[:, 2]), np.sin(state[:, 2])
         speed = state[:, 3]
         return np.stack(

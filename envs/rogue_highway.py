@@ -14,6 +14,7 @@ from highway_env.envs.highway_env import HighwayEnv
 from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
+from roguesim.envs.array_road import ArrayRoad, driver_row
 from roguesim.envs.config import (
     SLOT_LENGTH,
     VEHICLE_CLASSES,
@@ -29,6 +30,15 @@ from roguesim.envs.fast_observation import FastKinematicObservation
 from roguesim.envs.fast_road import FastRoad, fast_straight_road_network
 from roguesim.envs.online import OnlinePredictor, configured_predictor, default_prediction_config
 from roguesim.envs.overlay import render_rgb_array
+from roguesim.envs.traffic_arrays import (
+    F_LENGTH,
+    F_SPEED,
+    F_X,
+    I_CRASHED,
+    I_LANE,
+    I_VID,
+    RoadGeometry,
+)
 from roguesim.envs.vehicles import apply_class, label, vehicle_classes
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
@@ -128,19 +138,31 @@ class RogueHighwayEnv(HighwayEnv):
     def _ego_x0(self) -> float:
         return self.config["traffic_length"] / 2 + self.config["recycle_margin"] + 50.0
 
+    @property
+    def arrays_engine(self) -> bool:
+        """Whether the traffic runs on the array engine (envs.array_road)."""
+        return self.config["engine"] == "arrays"
+
     def _create_road(self) -> None:
-        """A straight road of `lanes_count` lanes at `speed_limit` (fast or stock classes)."""
-        fast = self.config["fast"]
+        """A straight road of `lanes_count` lanes at `speed_limit` (array engine, fast or stock classes)."""
+        fast = self.config["fast"] or self.arrays_engine
         build = fast_straight_road_network if fast else RoadNetwork.straight_road_network
         network = build(
             self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"]
         )
-        self.road = (FastRoad if fast else Road)(
+        kwargs = dict(
             network=network,
             np_random=self.np_random,
             record_history=self.config["show_trajectories"],
             neighbour_vehicles_connected_lanes=self.config["neighbour_vehicles_connected_lanes"],
         )
+        if self.arrays_engine:
+            geometry = RoadGeometry(self.config["lanes_count"])
+            self.road = ArrayRoad(
+                geometry=geometry, rogue_color=tuple(self.config["rogue"]["color"]), **kwargs
+            )
+        else:
+            self.road = (FastRoad if fast else Road)(**kwargs)
         self.road.rogue_events = []
 
     def _vehicle_classes(self) -> dict[str, type]:
@@ -190,6 +212,8 @@ class RogueHighwayEnv(HighwayEnv):
         lane_id, x = slots_xy[ego_slot]
         self.controlled_vehicles = [self._make_ego(lane_id, x)]
         self.road.vehicles = list(self.controlled_vehicles)
+        if self.arrays_engine:
+            self._setup_ego_row(lane_id, x)
         placed = []
         for slot, kind in zip(slots, kinds):
             lane_id, x = slots_xy[slot]
@@ -204,6 +228,9 @@ class RogueHighwayEnv(HighwayEnv):
             target = self._draw_target_speed(vclass)
             speed = min(target, cfg["speed_limit"]) * rng.uniform(0.85, 1.0)
             vehicles.append(self._make_vehicle(kind, vclass, lane_id, x, speed, target))
+        if self.arrays_engine:
+            self._cap_start_speeds_rows()
+            return
         self.road.vehicles.extend(vehicles)
         self._cap_start_speeds()
 
@@ -236,6 +263,22 @@ class RogueHighwayEnv(HighwayEnv):
                 gap = leader.position[0] - v.position[0] - (leader.LENGTH + v.LENGTH) / 2
                 v.speed = min(v.speed, max(gap + leader.LENGTH, 0.0) / _START_HEADWAY)
 
+    def _cap_start_speeds_rows(self) -> None:
+        """_cap_start_speeds on the array engine's rows (the ego's row included)."""
+        t = self.road.traffic
+        rows = t.alive_rows()
+        f, lanes = t.f, t.i[rows, I_LANE]
+        for k in np.unique(lanes):
+            lane = rows[lanes == k]
+            lane = lane[np.argsort(-f[lane, F_X], kind="stable")]
+            for leader, r in zip(lane, lane[1:]):
+                gap = f[leader, F_X] - f[r, F_X] - (f[leader, F_LENGTH] + f[r, F_LENGTH]) / 2
+                f[r, F_SPEED] = min(f[r, F_SPEED], max(gap + f[leader, F_LENGTH], 0.0) / _START_HEADWAY)
+        if self.road.ego_external:
+            self.vehicle.speed = float(f[0, F_SPEED])
+        else:
+            self.road.sync_ego()
+
     def _draw_class(self, heavy: bool = True) -> str:
         mix = self.config["vehicle_mix"]
         names = [n for n in mix if mix[n] > 0 and (heavy or not is_heavy(VEHICLE_CLASSES[n]))]
@@ -255,7 +298,11 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _make_ego(self, lane_id: int, x: float) -> Vehicle:
         lane = self.road.network.get_lane(("0", "1", lane_id))
-        if self.config["ego_autopilot"]:
+        if self.config["ego_autopilot"] and self.arrays_engine:
+            # Driven by the kernels like any other car; this object only mirrors row 0.
+            ego = Vehicle(self.road, lane.position(x, 0), lane.heading_at(x), 25.0)
+            apply_class(ego, VEHICLE_CLASSES["car"])
+        elif self.config["ego_autopilot"]:
             ego = self._vehicle_classes()["normal"](
                 self.road,
                 lane.position(x, 0),
@@ -270,10 +317,48 @@ class RogueHighwayEnv(HighwayEnv):
         label(ego, 0, "ego", False, "car")
         return ego
 
+    def _setup_ego_row(self, lane_id: int, x: float) -> None:
+        """Row 0 of the array engine: the autopilot ego's driver, or a mirror of the highway-env ego."""
+        ego = self.vehicle
+        if self.config["ego_autopilot"]:
+            target = self._draw_target_speed("car")
+            params = self._driver_params("normal", "car", target, self._driver_rng())
+            self.road.add_vehicle(0, "normal", "car", lane_id, x, float(ego.speed), params, row=0)
+            self.road.set_ego_row(ego, external=False)
+            self.road.sync_ego()
+        else:
+            self.road.set_ego_row(ego, external=True)
+
+    def _driver_params(self, kind: str, vclass: str, target: float, rng: np.random.Generator) -> dict:
+        cfg = self.config
+        return driver_row(
+            rng,
+            VEHICLE_CLASSES[vclass],
+            kind,
+            target,
+            cfg["rogue"],
+            cfg["speed_limit"],
+            self.road.geometry.lane_width,
+        )
+
     def _make_vehicle(
-        self, kind: str, vclass: str, lane_id: int, x: float, speed: float, target: float
-    ) -> Vehicle:
-        """A new labelled vehicle with a fresh vehicle_id; rogue parameters drawn from its own RNG stream."""
+        self,
+        kind: str,
+        vclass: str,
+        lane_id: int,
+        x: float,
+        speed: float,
+        target: float,
+        row: int | None = None,
+    ) -> Vehicle | int:
+        """A new labelled vehicle with a fresh vehicle_id; rogue parameters drawn from its own RNG stream
+        (the array engine: written into a row, whose index is returned)."""
+        if self.arrays_engine:
+            vid = self._next_vehicle_id
+            self._next_vehicle_id += 1
+            rng = self._driver_rng()
+            params = self._driver_params(kind, vclass, target, rng)
+            return self.road.add_vehicle(vid, kind, vclass, lane_id, x, speed, params, rng=rng, row=row)
         lane = self.road.network.get_lane(("0", "1", lane_id))
         v = self._vehicle_classes()[kind](
             self.road, lane.position(x, 0), lane.heading_at(x), speed, target_speed=target
@@ -314,6 +399,9 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _record_collisions(self) -> None:
         """Append a record for every vehicle whose crashed flag went up during the last tick."""
+        if self.arrays_engine:
+            self._record_collisions_rows()
+            return
         new = [v for v in self.road.vehicles if v.crashed and v.vehicle_id not in self._crash_times]
         if not new:
             return
@@ -337,10 +425,79 @@ class RogueHighwayEnv(HighwayEnv):
             self.collisions.append(record)
             self._step_collisions.append(record)
 
+    def _record_collisions_rows(self) -> None:
+        """_record_collisions on the array engine's rows."""
+        t = self.road.traffic
+        rows = t.alive_rows()
+        crashed = rows[t.i[rows, I_CRASHED] == 1]
+        new = [int(r) for r in crashed if int(t.i[r, I_VID]) not in self._crash_times]
+        if not new:
+            return
+        time = self.steps * self.sim_dt
+        xy = t.f[crashed][:, :2]
+        for r in new:
+            d = np.hypot(*(xy - t.f[r, :2]).T)
+            d[crashed == r] = np.inf
+            other = int(t.i[crashed[np.argmin(d)], I_VID]) if crashed.size > 1 else -1
+            vclass, kind = t.names[r]
+            vid = int(t.i[r, I_VID])
+            record = {
+                "time": time,
+                "vehicle_id": vid,
+                "vehicle_class": vclass,
+                "behaviour": kind,
+                "is_rogue": kind not in ("normal", "ego"),
+                "x": float(t.f[r, F_X]),
+                "y": float(t.f[r, 1]),
+                "speed": float(t.f[r, F_SPEED]),
+                "other_id": other,
+            }
+            self._crash_times[vid] = time
+            self.collisions.append(record)
+            self._step_collisions.append(record)
+
+    def _recycle_rows(self) -> None:
+        """_recycle on the array engine: a recycled vehicle takes the row of the one it replaces."""
+        cfg, road = self.config, self.road
+        t = road.traffic
+        ego_x = float(t.f[0, F_X])
+        half, limit = cfg["traffic_length"] / 2, cfg["traffic_length"] / 2 + cfg["recycle_margin"]
+        rows = t.alive_rows()
+        rows = rows[rows != 0]
+        leaving = rows[np.abs(t.f[rows, F_X] - ego_x) > limit].tolist()
+        clear_after = cfg["wreck_clear_time"]
+        if clear_after is not None:
+            now = self.steps * self.sim_dt
+            for r in rows[t.i[rows, I_CRASHED] == 1]:
+                vid = int(t.i[r, I_VID])
+                if r not in leaving and now - self._crash_times.get(vid, now) > clear_after:
+                    leaving.append(int(r))
+        if not leaving:
+            return
+        _, table = road.rows_table()
+        for row in leaving:
+            vclass, kind = t.names[row]
+            old_x, old_length, old_vid = float(t.f[row, F_X]), float(t.f[row, F_LENGTH]), int(t.i[row, I_VID])
+            edge = ego_x + (half if old_x < ego_x else -half)
+            spot = self._spawn_spot(table, edge, old_length, is_heavy(VEHICLE_CLASSES[vclass]))
+            if spot is None:
+                continue  # no room at the entry now: try again later
+            lane_id, speed, room_ahead, edge = spot
+            target = self._draw_target_speed(vclass)
+            speed = target if speed is None else min(speed, target)
+            speed = min(speed, room_ahead / _START_HEADWAY)
+            road.remove_row(row)
+            self._make_vehicle(kind, vclass, lane_id, edge, speed, target, row=row)
+            self._crash_times.pop(old_vid, None)
+            _, table = road.rows_table()
+
     def _recycle(self) -> None:
         """Every 0.25 s: replace vehicles beyond the traffic stretch by new ones entering at its other end."""
         every = max(1, self.config["simulation_frequency"] // 4)
         if self.steps % every:
+            return
+        if self.arrays_engine:
+            self._recycle_rows()
             return
         cfg = self.config
         ego = self.vehicle
