@@ -295,7 +295,7 @@ class ArrayRoad(Road):
         me = self._row_of(vehicle)
         rows = rows[rows != me]
         f = self.traffic.f
-        delta = f[rows][:, (F_X, F_Y)] - np.asarray(vehicle.position, dtype=np.float64)
+        delta = f[np.ix_(rows, (F_X, F_Y))] - np.asarray(vehicle.position, dtype=np.float64)
         lane_dist = f[rows, F_X] - float(vehicle.position[0])
         keep = np.sqrt(np.einsum("ij,ij->i", delta, delta)) < distance
         if not see_behind:

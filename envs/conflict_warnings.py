@@ -15,7 +15,9 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.snapshot import TrafficSnapshot
+from roguesim.envs.traffic_arrays import F_HEADING, F_LENGTH, F_SPEED, F_WIDTH, F_X, F_Y, I_VID
 from roguesim.predictor.conflicts import constant_velocity_paths, first_conflicts_with_cv, path_headings
 
 
@@ -43,9 +45,25 @@ def bodies_of(snapshot: TrafficSnapshot) -> Bodies:
 def road_bodies(env: Any) -> Bodies:
     """The bodies of every vehicle on `env`'s road, gathered in one pass (equal to `bodies_of` a
     snapshot; a quarter of its cost, which matters at every step)."""
-    vehicles = env.unwrapped.road.vehicles
+    road = env.unwrapped.road
+    if isinstance(road, ArrayRoad):
+        t = road.traffic
+        live = t.alive_rows()
+        f = t.f[np.ix_(live, (F_X, F_Y, F_HEADING, F_SPEED, F_LENGTH, F_WIDTH))]
+        h, v = f[:, 2], f[:, 3]
+        # The same (n, 8) layout as below: the compiled conflict search sees the same array types.
+        rows = np.stack(
+            [t.i[live, I_VID], f[:, 0], f[:, 1], v * np.cos(h), v * np.sin(h), h, f[:, 4], f[:, 5]], 1
+        )
+    else:
+        rows = _object_rows(road.vehicles)
+    return Bodies(rows[:, 0].astype(np.int64), rows[:, 1:3], rows[:, 3:5], rows[:, 5].copy(), rows[:, 6:8])
+
+
+def _object_rows(vehicles: list) -> np.ndarray:
+    """id, x, y, vx, vy, heading, length, width of highway-env vehicles."""
     n = len(vehicles)
-    rows = np.fromiter(
+    return np.fromiter(
         chain.from_iterable(
             (
                 getattr(v, "vehicle_id", -1),
@@ -62,7 +80,6 @@ def road_bodies(env: Any) -> Bodies:
         dtype=np.float64,
         count=8 * n,
     ).reshape(n, 8)
-    return Bodies(rows[:, 0].astype(np.int64), rows[:, 1:3], rows[:, 3:5], rows[:, 5].copy(), rows[:, 6:8])
 
 
 def no_warnings() -> dict:

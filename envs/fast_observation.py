@@ -39,7 +39,7 @@ class FastKinematicObservation(KinematicObservation):
         if isinstance(road, ArrayRoad) and road.objects_vehicles and observer is road.objects_vehicles[0]:
             # The array engine: the state of every row at once, no vehicle objects.
             rows = road.traffic.alive_rows()
-            state = road.traffic.f[rows][:, (F_X, F_Y, F_HEADING, F_SPEED)]
+            state = road.traffic.f[np.ix_(rows, (F_X, F_Y, F_HEADING, F_SPEED))]
             positions, me = state[:, :2], 0  # row 0, the observer, comes first
         else:
             vehicles = road.vehicles

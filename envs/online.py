@@ -64,7 +64,9 @@ from typing import Any
 
 import numpy as np
 
+from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.errors import ConfigError
+from roguesim.envs.traffic_arrays import F_HEADING, F_SPEED, F_X, F_Y, I_KIND, I_LANE, I_VID, KIND_CODE
 from roguesim.predictor import (
     MNNParams,
     MNNState,
@@ -220,9 +222,23 @@ def road_kinematics(env: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     also builds strings and neighbour links: about 240 us for 100 vehicles against about 60 us);
     tests/test_online.py checks them equal to the snapshot's.
     """
-    vehicles = env.road.vehicles
+    if isinstance(env.road, ArrayRoad):
+        t = env.road.traffic
+        live = t.alive_rows()
+        f = t.f[np.ix_(live, (F_X, F_Y, F_HEADING, F_SPEED))]
+        i = t.i[np.ix_(live, (I_VID, I_LANE, I_KIND))]
+        rogue = (i[:, 2] != KIND_CODE["normal"]) & (live != 0)  # the ego row drives as "normal"
+        # The (n, 6) layout of the object path below, so compiled callers see the same array types.
+        rows = np.stack([f[:, 0], f[:, 1], f[:, 3] * np.cos(f[:, 2]), i[:, 1], i[:, 0], rogue], 1)
+    else:
+        rows = _object_rows(env.road.vehicles)
+    return rows[:, 4].astype(np.int64), rows[:, :2], rows[:, 2], rows[:, 3].astype(np.int64), rows[:, 5] != 0
+
+
+def _object_rows(vehicles: list) -> np.ndarray:
+    """x, y, vx, lane, id, is_rogue of highway-env vehicles."""
     n = len(vehicles)
-    rows = np.fromiter(
+    return np.fromiter(
         chain.from_iterable(
             (
                 v.position[0],
@@ -237,7 +253,6 @@ def road_kinematics(env: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
         dtype=np.float64,
         count=6 * n,
     ).reshape(n, 6)
-    return rows[:, 4].astype(np.int64), rows[:, :2], rows[:, 2], rows[:, 3].astype(np.int64), rows[:, 5] != 0
 
 
 class OnlinePredictor:

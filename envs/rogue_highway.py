@@ -428,6 +428,8 @@ class RogueHighwayEnv(HighwayEnv):
     def _record_collisions_rows(self) -> None:
         """_record_collisions on the array engine's rows."""
         t = self.road.traffic
+        if not t.i[:, I_CRASHED].any():
+            return
         rows = t.alive_rows()
         crashed = rows[t.i[rows, I_CRASHED] == 1]
         new = [int(r) for r in crashed if int(t.i[r, I_VID]) not in self._crash_times]

@@ -7,6 +7,20 @@ from itertools import chain
 
 import numpy as np
 
+from roguesim.envs.array_road import ArrayRoad
+from roguesim.envs.traffic_arrays import (
+    F_ACC,
+    F_HEADING,
+    F_LENGTH,
+    F_SPEED,
+    F_WIDTH,
+    F_X,
+    F_Y,
+    I_CRASHED,
+    I_LANE,
+    I_VID,
+)
+
 
 @dataclass(frozen=True)
 class TrafficSnapshot:
@@ -40,6 +54,51 @@ class TrafficSnapshot:
         return np.stack([self.x, self.y], axis=1)
 
 
+def _neighbour_ids(ids: np.ndarray, x: np.ndarray, lane: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Leader and follower ids by lane id and x (-1: none); ties keep road order."""
+    n = ids.shape[0]
+    leader = np.full(n, -1, dtype=np.int64)
+    follower = np.full(n, -1, dtype=np.int64)
+    if n > 1:
+        order = np.lexsort((x, lane))
+        same = lane[order][1:] == lane[order][:-1]
+        leader[order[:-1][same]] = ids[order[1:][same]]
+        follower[order[1:][same]] = ids[order[:-1][same]]
+    return leader, follower
+
+
+def _snapshot_of_rows(base) -> TrafficSnapshot:
+    """traffic_snapshot of the array engine, read from its tables (row order, the ego first)."""
+    t = base.road.traffic
+    rows = t.alive_rows()
+    f, i = t.f[rows], t.i[rows]
+    ids, lane = i[:, I_VID].copy(), i[:, I_LANE].copy()
+    x, y, heading, speed = (f[:, c].copy() for c in (F_X, F_Y, F_HEADING, F_SPEED))
+    names = [t.names[r] for r in rows]
+    behaviour = _strings([b for _, b in names])
+    leader, follower = _neighbour_ids(ids, x, lane)
+    return TrafficSnapshot(
+        time=float(base.time),
+        vehicle_id=ids,
+        x=x,
+        y=y,
+        vx=speed * np.cos(heading),
+        vy=speed * np.sin(heading),
+        heading=heading,
+        speed=speed,
+        acceleration=f[:, F_ACC].copy(),
+        lane=lane,
+        length=f[:, F_LENGTH].copy(),
+        width=f[:, F_WIDTH].copy(),
+        vehicle_class=_strings([c for c, _ in names]),
+        is_rogue=(behaviour != "normal") & (behaviour != "ego"),
+        behaviour=behaviour,
+        crashed=i[:, I_CRASHED] != 0,
+        leader_id=leader,
+        follower_id=follower,
+    )
+
+
 def _strings(values: list[str]) -> np.ndarray:
     return np.array(values) if values else np.zeros(0, dtype=str)
 
@@ -47,6 +106,8 @@ def _strings(values: list[str]) -> np.ndarray:
 def traffic_snapshot(env) -> TrafficSnapshot:
     """Snapshot every vehicle of `env` (wrapped or not); leader/follower by lane id and x."""
     base = env.unwrapped
+    if isinstance(base.road, ArrayRoad):
+        return _snapshot_of_rows(base)
     vehicles = base.road.vehicles
     n = len(vehicles)
     pos = np.array([v.position for v in vehicles], dtype=np.float64).reshape(n, 2)
@@ -69,13 +130,7 @@ def traffic_snapshot(env) -> TrafficSnapshot:
     heading, speed, accel, length, width = (rows[:, k].copy() for k in range(5))
     ids, lane = rows[:, 5].astype(np.int64), rows[:, 6].astype(np.int64)
     is_rogue, crashed = rows[:, 7] != 0, rows[:, 8] != 0
-    leader = np.full(n, -1, dtype=np.int64)
-    follower = np.full(n, -1, dtype=np.int64)
-    if n > 1:
-        order = np.lexsort((x, lane))  # by lane, then x; ties keep road order
-        same = lane[order][1:] == lane[order][:-1]
-        leader[order[:-1][same]] = ids[order[1:][same]]
-        follower[order[1:][same]] = ids[order[:-1][same]]
+    leader, follower = _neighbour_ids(ids, x, lane)
     return TrafficSnapshot(
         time=float(base.time),
         vehicle_id=ids,

@@ -20,9 +20,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
 
-from roguesim.envs.traffic_arrays import (
+from roguesim.predictor.cache import numba_cache_dir
+
+numba_cache_dir()  # before the first @njit(cache=True): compiled kernels go to the user cache directory
+
+from numba import njit  # noqa: E402
+
+from roguesim.envs.traffic_arrays import (  # noqa: E402
     E_BRAKING,
     E_FOLLOWER,
     E_FROM,
@@ -162,7 +167,7 @@ def follower_acc(f, i, asker, r, lead):
 
 @njit(cache=True)
 def lane_members(f, i, lanes, width):
-    """Per lane, the rows counted in it sorted by x (ties by row), and how many there are."""
+    """Per lane, the rows counted in it sorted by x (ties by row), how many there are, and their x."""
     n = f.shape[0]
     members = np.empty((lanes, n), np.int64)
     counts = np.zeros(lanes, np.int64)
@@ -175,6 +180,7 @@ def lane_members(f, i, lanes, width):
             if abs(y - k * width) <= half:
                 members[k, counts[k]] = r
                 counts[k] += 1
+    keys = np.empty((lanes, n))  # the members' x, contiguous for the binary searches
     for k in range(lanes):
         c = counts[k]
         xs = np.empty(c)
@@ -184,29 +190,32 @@ def lane_members(f, i, lanes, width):
         rows = members[k, :c].copy()
         for j in range(c):
             members[k, j] = rows[order[j]]
-    return members, counts
+            keys[k, j] = xs[order[j]]
+    return members, counts, keys
 
 
 @njit(cache=True)
-def neighbours(f, members, counts, k, r):
-    """(leader, follower) rows of row r in lane k (-1 where there is none)."""
+def neighbours(f, members, k, r):
+    """(leader, follower) rows of row r in lane k (-1 where there is none); `members` is the
+    (rows, counts, x) triple of lane_members."""
+    rows, counts, keys = members
     s = f[r, F_X]
     c = counts[k]
     lo, hi = 0, c
     while lo < hi:
         mid = (lo + hi) // 2
-        if f[members[k, mid], F_X] < s:
+        if keys[k, mid] < s:
             lo = mid + 1
         else:
             hi = mid
     front = -1
     j = lo
     while j < c:
-        if members[k, j] != r:
-            front = members[k, j]
+        if rows[k, j] != r:
+            front = rows[k, j]
             break
         j += 1
-    rear = members[k, lo - 1] if lo > 0 else -1
+    rear = rows[k, lo - 1] if lo > 0 else -1
     return front, rear
 
 
@@ -220,9 +229,9 @@ def bumper_gap(f, back, front):
 
 
 @njit(cache=True)
-def safe_in(f, i, members, counts, r, k, braking):
+def safe_in(f, i, members, r, k, braking):
     """HumanDriver._safe_in: room in lane k; neither r nor its new follower brakes harder than `braking`."""
-    front, rear = neighbours(f, members, counts, k, r)
+    front, rear = neighbours(f, members, k, r)
     if front >= 0:
         if bumper_gap(f, r, front) < f[r, F_S0]:
             return False
@@ -237,14 +246,14 @@ def safe_in(f, i, members, counts, r, k, braking):
 
 
 @njit(cache=True)
-def mobil_margin(f, i, members, counts, r, k):
+def mobil_margin(f, i, members, r, k):
     """HumanDriver.mobil_margin: MOBIL incentive minus the keep-right threshold (NaN: not allowed)."""
     if i[r, I_HEAVY] and k == 0:
         return np.nan
-    if not safe_in(f, i, members, counts, r, k, f[r, F_SAFE_B]):
+    if not safe_in(f, i, members, r, k, f[r, F_SAFE_B]):
         return np.nan
-    new_front, new_rear = neighbours(f, members, counts, k, r)
-    old_front, old_rear = neighbours(f, members, counts, i[r, I_LANE], r)
+    new_front, new_rear = neighbours(f, members, k, r)
+    old_front, old_rear = neighbours(f, members, i[r, I_LANE], r)
     gain = idm(f, r, r, new_front) - idm(f, r, r, old_front)
     p = f[r, F_POLITE]
     if new_rear >= 0:
@@ -260,13 +269,13 @@ def mobil_margin(f, i, members, counts, r, k):
 
 
 @njit(cache=True)
-def merge_conflict(f, i, members, counts, lanes, targets, r, k, ahead_only):
+def merge_conflict(f, i, members, lanes, targets, r, k, ahead_only):
     """A vehicle two lanes over heading into lane k within 30 m or 2 s of r (ahead only: it goes first)."""
     far = 2 * k - i[r, I_LANE]
     if far < 0 or far >= lanes:
         return False
     reach = max(30.0, 2.0 * f[r, F_SPEED])
-    front, rear = neighbours(f, members, counts, far, r)
+    front, rear = neighbours(f, members, far, r)
     for other in (front, rear):
         if other < 0 or targets[other] != k:
             continue
@@ -277,14 +286,14 @@ def merge_conflict(f, i, members, counts, lanes, targets, r, k, ahead_only):
 
 
 @njit(cache=True)
-def human_lane_policy(f, i, members, counts, lanes, targets, r):
+def human_lane_policy(f, i, members, lanes, targets, r):
     """HumanDriver.change_lane_policy: the target lane after this tick's decision."""
     t = f[r, F_CLOCK]
     lane, target = i[r, I_LANE], targets[r]
     if t - f[r, F_MOVE_START] < f[r, F_MOVE_DUR]:
         if lane != target:
-            still_safe = safe_in(f, i, members, counts, r, target, f[r, F_BRAKE_MAX] / 2) and not (
-                merge_conflict(f, i, members, counts, lanes, targets, r, target, True)
+            still_safe = safe_in(f, i, members, r, target, f[r, F_BRAKE_MAX] / 2) and not (
+                merge_conflict(f, i, members, lanes, targets, r, target, True)
             )
             if not still_safe:
                 return lane  # abort
@@ -300,16 +309,16 @@ def human_lane_policy(f, i, members, counts, lanes, targets, r):
     for k in (lane - 1, lane + 1):
         if k < 0 or k >= lanes or (i[r, I_HEAVY] and k == 0):
             continue
-        if merge_conflict(f, i, members, counts, lanes, targets, r, k, False):
+        if merge_conflict(f, i, members, lanes, targets, r, k, False):
             continue
-        margin = mobil_margin(f, i, members, counts, r, k)
+        margin = mobil_margin(f, i, members, r, k)
         if margin > 0.0 and (best < 0 or margin > best_margin):
             best, best_margin = k, margin
     return best if best >= 0 else target
 
 
 @njit(cache=True)
-def cut_in(f, i, members, counts, lanes, r, events, n_events):
+def cut_in(f, i, members, lanes, r, events, n_events):
     """CutInBehaviour._cut_in: the adjacent-lane gap MOBIL refuses whose follower would reach r soonest,
     or -1. Writes the event at events[n_events]."""
     lane = i[r, I_LANE]
@@ -320,7 +329,7 @@ def cut_in(f, i, members, counts, lanes, r, events, n_events):
     for k in (lane - 1, lane + 1):
         if k < 0 or k >= lanes or (i[r, I_HEAVY] and k == 0):
             continue
-        front, rear = neighbours(f, members, counts, k, r)
+        front, rear = neighbours(f, members, k, r)
         gap_front = bumper_gap(f, r, front) if front >= 0 else np.inf
         gap_rear = bumper_gap(f, rear, r) if rear >= 0 else np.inf
         v_rear = f[rear, F_SPEED] if rear >= 0 else 0.0
@@ -332,7 +341,7 @@ def cut_in(f, i, members, counts, lanes, r, events, n_events):
         brake = f[rear, F_BRAKE_MAX] if rear >= 0 else 6.0
         if closing > 0 and closing * closing / (2 * (gap_rear - 1.0)) > 0.7 * brake:
             continue  # the follower could not stop in time
-        if mobil_margin(f, i, members, counts, r, k) > 0.0:
+        if mobil_margin(f, i, members, r, k) > 0.0:
             continue  # an ordinary lane change, not a cut-in
         if closing > 0:
             urgency = gap_rear / closing
@@ -418,7 +427,7 @@ def decide(f, i, lanes, width, events):
     """Every kernel-driven row's target lane, steering and acceleration; returns the cut-in events
     written to `events` (a cut-in leaves F_CUT_NEXT at inf: the caller draws the next wait)."""
     n = f.shape[0]
-    members, counts = lane_members(f, i, lanes, width)
+    members = lane_members(f, i, lanes, width)
     targets = i[:, I_TARGET].copy()  # everyone decides on the targets as they were
     new_target = targets.copy()
     new_acc = f[:, F_ACC].copy()
@@ -437,7 +446,7 @@ def decide(f, i, lanes, width, events):
                 else:
                     i[r, I_CUTTING] = 0
             if target < 0 and not moving and t >= f[r, F_CUT_NEXT]:
-                k = cut_in(f, i, members, counts, lanes, r, events, n_events) if f[r, F_SPEED] >= 1 else -1
+                k = cut_in(f, i, members, lanes, r, events, n_events) if f[r, F_SPEED] >= 1 else -1
                 if k >= 0:
                     n_events += 1
                     i[r, I_CUTTING] = 1
@@ -446,13 +455,13 @@ def decide(f, i, lanes, width, events):
                 else:
                     f[r, F_CUT_NEXT] = t + 1.0  # no gap now: look again in a second
         if target < 0:
-            target = human_lane_policy(f, i, members, counts, lanes, targets, r)
+            target = human_lane_policy(f, i, members, lanes, targets, r)
         new_target[r] = target
         new_steer[r] = steering(f, i, width, r, target)
         lane = i[r, I_LANE]
-        acc = idm(f, r, r, neighbours(f, members, counts, lane, r)[0])
+        acc = idm(f, r, r, neighbours(f, members, lane, r)[0])
         if lane != target:
-            acc = min(acc, idm(f, r, r, neighbours(f, members, counts, target, r)[0]))
+            acc = min(acc, idm(f, r, r, neighbours(f, members, target, r)[0]))
         new_acc[r] = clip(acc, -f[r, F_BRAKE_MAX], f[r, F_ACC_MAX])
     i[:, I_TARGET] = new_target
     f[:, F_ACC] = new_acc

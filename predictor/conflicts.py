@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.errors import PredictorError
 
 
@@ -276,10 +277,12 @@ def _first_conflicts_numpy(a_paths, a_head, half_a, b_paths, b_head, half_b, exc
 
 @functools.cache
 def _compiled_cv() -> Callable:
-    """`_first_conflicts_cv_loop` compiled by numba, once per process."""
+    """`_first_conflicts_cv_loop` compiled by numba (cached on disk in the user cache directory:
+    compiling it takes about 10 s, which every new process would otherwise pay at its first warning)."""
+    numba_cache_dir()
     import numba
 
-    return numba.njit(nogil=True)(_first_conflicts_cv_loop)
+    return numba.njit(nogil=True, cache=True)(_first_conflicts_cv_loop)
 
 
 def _first_conflicts_cv_loop(a_paths, a_head, half_a, b_pos, b_vel, b_head, half_b, times, exclude, out):  # noqa: ANN001

@@ -37,6 +37,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="first episode seed with --episodes")
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="episode length with --episodes")
     p.add_argument("--rogues-off", action="store_true", help="with --episodes: no rogue vehicles")
+    p.add_argument(
+        "--engine",
+        choices=("arrays", "objects"),
+        default=None,
+        help="with --episodes: the traffic engine (default: the scenario's)",
+    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="also draw speeds over time and headway histograms")
     p.set_defaults(func=run)
@@ -82,9 +88,7 @@ def simulate(episodes: int, seed: int = 0, duration: float = 60.0, rogues: bool 
                 cols["cls"].append(snap.vehicle_class)
                 cols["beh"].append(snap.behaviour)
                 cols["crashed"].append(snap.crashed)
-                cols["desired"].append(
-                    np.array([getattr(v, "target_speed", np.nan) for v in env.road.vehicles], dtype=float)
-                )
+                cols["desired"].append(desired_speeds(env))
                 if done:
                     break
                 _, _, terminated, truncated, info = env.step(1)
@@ -240,7 +244,9 @@ def _is_number(text: str) -> bool:
     return True
 
 
-def stopping_margins(speeds: tuple[float, ...] = (20.0, 25.0, 30.0), fast: bool = True) -> dict:
+def stopping_margins(
+    speeds: tuple[float, ...] = (20.0, 25.0, 30.0), fast: bool = True, engine: str | None = None
+) -> dict:
     """For every (follower class, standing class) pair and arrival speed: the bumper gap [m] at which
     a normal driver comes to rest behind a standing vehicle (negative: it hit it)."""
     from roguesim import envs
@@ -254,6 +260,7 @@ def stopping_margins(speeds: tuple[float, ...] = (20.0, 25.0, 30.0), fast: bool 
             "ego_autopilot": True,
             "prediction": False,
             "fast": fast,
+            **({} if engine is None else {"engine": engine}),
             "lanes_count": 1,
             "duration": 1000,
         }
@@ -274,6 +281,8 @@ def stopping_margins(speeds: tuple[float, ...] = (20.0, 25.0, 30.0), fast: bool 
 
 def _stop_behind(env, follower: str, standing: str, speed: float) -> float:
     env.reset(seed=0)
+    if env.arrays_engine:
+        return _stop_behind_rows(env, follower, standing, speed)
     ego, other = env.road.vehicles
     lead_x = float(ego.position[0])
     # The ego becomes the standing vehicle; the other vehicle arrives from 400 m behind at `speed`.
@@ -297,6 +306,42 @@ def _stop_behind(env, follower: str, standing: str, speed: float) -> float:
         if other.speed < 0.01 and ego.position[0] - other.position[0] < 100:
             break
     return float(ego.position[0] - other.position[0] - (ego.LENGTH + other.LENGTH) / 2)
+
+
+def _stop_behind_rows(env, follower: str, standing: str, speed: float) -> float:
+    """_stop_behind on the array engine: row 0 (the autopilot ego) stands, the other row arrives."""
+    import math
+
+    from roguesim.envs.array_road import driver_row
+    from roguesim.envs.config import VEHICLE_CLASSES
+    from roguesim.envs.traffic_arrays import F_DIAG, F_LENGTH, F_SPEED, F_V0, F_WIDTH, F_X, I_CRASHED
+
+    road = env.road
+    f, i = road.traffic.f, road.traffic.i
+    other = int(road.traffic.alive_rows()[1])
+    c = VEHICLE_CLASSES[standing]
+    f[0, F_LENGTH], f[0, F_WIDTH], f[0, F_DIAG] = c.length, c.width, math.hypot(c.length, c.width)
+    f[0, F_SPEED] = f[0, F_V0] = 0.0
+    params = driver_row(
+        np.random.default_rng(0),
+        VEHICLE_CLASSES[follower],
+        "normal",
+        speed,
+        env.config["rogue"],
+        env.config["speed_limit"],
+        road.geometry.lane_width,
+    )
+    road.add_vehicle(
+        int(i[other, 1]), "normal", follower, 0, float(f[0, F_X]) - 400.0, speed, params, row=other
+    )
+    for _ in range(int(60 / env.sim_dt)):
+        road.act()
+        road.step(env.sim_dt)
+        if i[0, I_CRASHED] or i[other, I_CRASHED]:
+            return -1.0
+        if f[other, F_SPEED] < 0.01 and f[0, F_X] - f[other, F_X] < 100:
+            break
+    return float(f[0, F_X] - f[other, F_X] - (f[0, F_LENGTH] + f[other, F_LENGTH]) / 2)
 
 
 # ----- targets -------------------------------------------------------------------------------------
@@ -506,6 +551,16 @@ def plot_report(rep: dict, traj, path: str) -> None:
     plt.close(fig)
 
 
+def desired_speeds(env) -> np.ndarray:
+    """Every vehicle's desired speed [m/s] in snapshot order (NaN where a vehicle has none)."""
+    road = env.unwrapped.road
+    if getattr(road, "traffic", None) is not None:  # the array engine
+        from roguesim.envs.traffic_arrays import F_V0
+
+        return road.traffic.f[road.traffic.alive_rows(), F_V0].copy()
+    return np.array([getattr(v, "target_speed", np.nan) for v in road.vehicles], dtype=float)
+
+
 def run(args: argparse.Namespace) -> None:
     """Print the realism report of the chosen source (and the targets of simulated traffic)."""
     from roguesim.realism import report
@@ -520,8 +575,9 @@ def run(args: argparse.Namespace) -> None:
             raise RoguesimError(f"--episodes {args.episodes}: expected at least 1")
         if not args.duration > 0:
             raise RoguesimError(f"--duration {args.duration}: expected a positive number of seconds")
-        traj, extra = simulate(args.episodes, args.seed, args.duration, rogues=not args.rogues_off)
-        margins = stopping_margins()
+        engine = {} if args.engine is None else {"engine": args.engine}
+        traj, extra = simulate(args.episodes, args.seed, args.duration, rogues=not args.rogues_off, **engine)
+        margins = stopping_margins(**engine)
         extra["stopping_min_margin"] = min(margins.values())
         title = (
             f"realism report: {args.episodes} simulated episodes x {args.duration:g} s from seed {args.seed}"
