@@ -1,99 +1,157 @@
-"""Steps per second of rogue-highway-v0: stock highway-env classes vs the fast road, and fast-path scaling.
+"""Vehicle-updates per second of rogue-highway-v0's engines side by side with Eclipse SUMO, scaling to
+10,000 vehicles, and `generate` throughput per engine.
 
-    python benchmarks/env_bench.py [--stock-steps 200] [--fast-steps 600] [--repeats 3]
+    python benchmarks/env_bench.py [--steps 400] [--repeats 3] [--vehicles 100 1000 10000] [--no-sumo]
 
-Both variants run the same scenario and seed (ego on autopilot, Kinematics observation computed every
-step), interleaved and repeated; the best run of each is reported, which is the least disturbed by
-other processes on a shared machine. The scaling table keeps the traffic density of the default
-scenario (1500 m of road for 101 vehicles) and 20% rogue vehicles.
+Every engine runs the same scenario and seed (ego on autopilot, 20 % rogue vehicles, the Kinematics
+observation computed every step, 20 Hz), interleaved and repeated; the best run of each is reported
+(the least disturbed by other processes on a shared machine). Rates are CPU time of this process.
+A vehicle-update is one vehicle advanced by one 0.05 s tick: (vehicles + ego) x steps / CPU seconds.
+Larger runs keep the default density (1500 m of four-lane road per 101 vehicles) on a longer road.
+
+SUMO (`benchmarks/sumo_bench.py`) runs in its own virtual environment, installed from the package
+registry on first use (eclipse-sumo, libsumo: never a roguesim dependency); without it the SUMO
+column says why and is left out.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
+import shutil
+import sys
+import tempfile
 import time
-
-import numpy as np
+from pathlib import Path
 
 from roguesim import envs
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-def _config(n_vehicles: int, fast: bool) -> dict:
+
+def scenario(n_vehicles: int, engine: str, fast: bool = True, prediction: bool = False) -> dict:
+    """The default scenario with `n_vehicles` vehicles at the default density."""
     rogue = round(0.2 * n_vehicles)
     return {
         "ego_autopilot": True,
+        "engine": engine,
         "fast": fast,
         "normal_vehicles_count": n_vehicles - rogue,
         "rogue_vehicles_count": rogue,
         "traffic_length": 1500.0 * (n_vehicles + 1) / 101,
-        "duration": 1000,
-        "prediction": False,  # the scenario alone; envs/online.py's predictor is measured elsewhere
+        "duration": 100000,
+        # True: the scenario's default look-ahead (and its conflict warnings); False: no predictor.
+        "prediction": prediction,
     }
 
 
-def steps_per_second(
-    config: dict, steps: int, seed: int = 0, warmup: int = 20, checkpoint: int | None = None
-):
-    """CPU-time (this process) env.step() rate over `steps` steps after `warmup` untimed ones, and the
-    traffic snapshot after `checkpoint` steps in all (None: not taken)."""
+def updates_per_second(config: dict, steps: int, seed: int = 0, warmup: int = 20) -> float:
+    """(vehicles + ego) x steps per CPU second of env.step() after `warmup` untimed steps."""
     env = envs.RogueHighwayEnv(config=config)
     env.reset(seed=seed)
-    snapshot = None
     for _ in range(warmup):
         env.step(1)
+    n = config["normal_vehicles_count"] + config["rogue_vehicles_count"] + 1
     start = time.process_time()
-    for k in range(warmup, warmup + steps):
+    for _ in range(steps):
         env.step(1)
-        if k + 1 == checkpoint:
-            pause = time.process_time()
-            snapshot = envs.traffic_snapshot(env)
-            start += time.process_time() - pause
     elapsed = time.process_time() - start
     env.close()
-    return steps / elapsed, snapshot
+    return n * steps / elapsed
 
 
-def _same(a, b) -> bool:
-    return all(
-        np.array_equal(getattr(a, f), getattr(b, f))
-        for f in ("vehicle_id", "x", "y", "speed", "lane", "crashed")
-    )
+def best(config: dict, steps: int, repeats: int, seed: int) -> float:
+    return max(updates_per_second(config, steps, seed) for _ in range(repeats))
 
 
-def main() -> None:
+def sumo(vehicles: list[int], steps: int, repeats: int) -> dict[int, float] | None:
+    """SUMO's vehicle-updates/s per vehicle count (None, with a printed reason, when unavailable)."""
+    try:
+        from sumo_bench import sumo_rates
+    except ImportError as exc:
+        print(f"SUMO column skipped: benchmarks/sumo_bench.py cannot be imported ({exc})")
+        return None
+    return sumo_rates(vehicles, steps=steps, repeats=repeats)
+
+
+def _cpu_seconds() -> float:
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    children = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
+
+
+def generate_rows_per_second(engine: str, episodes: int, duration: float) -> float:
+    """Rows per CPU second of `generate_dataset` (one worker, default scenario) on `engine`."""
+    from roguesim.generate import GenerateSettings, generate_dataset
+
+    out = Path(tempfile.mkdtemp(prefix=f"roguesim-bench-{engine}-"))
+    try:
+        settings = GenerateSettings(episodes=episodes, duration=duration, env_config={"engine": engine})
+        cpu = _cpu_seconds()
+        summary = generate_dataset(out, settings, workers=1, progress=False)
+        return summary.rows / (_cpu_seconds() - cpu)
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--stock-steps", type=int, default=200)
-    parser.add_argument("--fast-steps", type=int, default=600)
+    parser.add_argument("--steps", type=int, default=400, help="timed steps per run (objects: a quarter)")
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args()
+    parser.add_argument("--vehicles", type=int, nargs="+", default=[100, 1000, 10000])
+    parser.add_argument("--no-sumo", action="store_true", help="leave SUMO out")
+    parser.add_argument("--generate-duration", type=float, default=20.0, help="seconds per generated episode")
+    args = parser.parse_args(argv)
+    steps, repeats, seed = args.steps, args.repeats, args.seed
 
-    stock, fast, same = [], [], True
-    checkpoint = 20 + args.stock_steps
-    for _ in range(args.repeats):
-        rate, a = steps_per_second(_config(100, False), args.stock_steps, args.seed, checkpoint=checkpoint)
-        stock.append(rate)
-        rate, b = steps_per_second(_config(100, True), args.fast_steps, args.seed, checkpoint=checkpoint)
-        fast.append(rate)
-        same = same and _same(a, b)
-    s, f = max(stock), max(fast)
-    print("rogue-highway-v0, 100 vehicles (80 normal + 20 rogue) + ego, 20 Hz, seed", args.seed)
-    print(f"{'variant':<8} {'steps/s':>9} {'x real time':>12}")
-    print(f"{'stock':<8} {s:9.1f} {s / 20:12.1f}")
-    print(f"{'fast':<8} {f:9.1f} {f / 20:12.1f}")
-    print(f"speed-up: {f / s:.1f}x (best of {args.repeats} interleaved runs each)")
+    sizes = sorted(set([100] + args.vehicles))
+    sumo_rates = None if args.no_sumo else sumo(sizes, steps, repeats)
+
+    rows = [
+        ("objects, highway-env stock classes", scenario(100, "objects", fast=False), max(steps // 8, 20)),
+        ("objects, fast classes", scenario(100, "objects"), max(steps // 4, 40)),
+        ("arrays", scenario(100, "arrays"), steps),
+        ("arrays + look-ahead and warnings", scenario(100, "arrays", prediction=True), steps),
+        ("objects + look-ahead and warnings", scenario(100, "objects", prediction=True), max(steps // 4, 40)),
+    ]
+    for _, config, _n in rows:  # compile and warm every path before timing any
+        updates_per_second(config, 5, seed, warmup=5)
+    rates = {name: 0.0 for name, _, _ in rows}
+    for _ in range(repeats):
+        for name, config, n in rows:
+            rates[name] = max(rates[name], updates_per_second(config, n, seed))
+    ref = sumo_rates.get(100) if sumo_rates else None
     print(
-        f"every vehicle identical after {checkpoint} steps (ids, x, y, speed, lane, crashed): "
-        f"{'yes' if same else 'NO'}"
+        f"\nrogue-highway-v0, 100 vehicles (80 normal + 20 rogue) + ego, 20 Hz, seed {seed}, Kinematics obs"
     )
-    print()
-    print("fast path, same density, 20% rogue")
-    print(f"{'vehicles':>8} {'steps/s':>9} {'us/vehicle-step':>16}")
-    for n in (20, 50, 100, 200):
-        rate = max(
-            steps_per_second(_config(n, True), args.fast_steps, args.seed)[0] for _ in range(args.repeats)
-        )
-        print(f"{n:8d} {rate:9.1f} {1e6 / rate / (n + 1):16.1f}")
+    print(f"{'engine':<36} {'steps/s':>9} {'veh-updates/s':>14} {'x SUMO':>7}")
+    for name, _, _ in rows:
+        r = rates[name]
+        print(f"{name:<36} {r / 101:9.0f} {r:14.3g} {'' if ref is None else f'{r / ref:7.2f}'}")
+    if ref is not None:
+        print(f"{'SUMO (libsumo, IDM + LC2013)':<36} {ref / 101:9.0f} {ref:14.3g} {1.0:7.2f}")
+    print(f"arrays / objects (fast): {rates['arrays'] / rates['objects, fast classes']:.1f}x")
+
+    print("\nscaling at the default density (arrays engine; same run)")
+    print(
+        f"{'vehicles':>8} {'us/vehicle-step':>16} {'veh-updates/s':>14} {'SUMO veh-upd/s':>15} {'x SUMO':>7}"
+    )
+    for n in sizes:
+        k = steps if n <= 1000 else max(steps // 10, 20)
+        r = best(scenario(n, "arrays"), k, repeats, seed)
+        s = sumo_rates.get(n) if sumo_rates else None
+        sumo_cols = f"{s:15.3g} {r / s:7.2f}" if s else f"{'-':>15} {'-':>7}"
+        print(f"{n:8d} {1e6 / r:16.2f} {r:14.3g} {sumo_cols}")
+
+    print(
+        "\n`generate` rows per CPU second, default scenario, 1 worker, "
+        f"2 episodes x {args.generate_duration:g} s"
+    )
+    gen = {e: generate_rows_per_second(e, 2, args.generate_duration) for e in ("objects", "arrays")}
+    for e, r in gen.items():
+        print(f"{e:<8} {r:10.0f}")
+    print(f"arrays / objects: {gen['arrays'] / gen['objects']:.1f}x")
 
 
 if __name__ == "__main__":

@@ -106,7 +106,7 @@ def scenario_defaults() -> dict:
         "rogue": default_rogue_config(),
         # "arrays": the traffic in arrays stepped by compiled kernels (envs.array_road); "objects": one
         # highway-env vehicle object per car (envs.vehicles), the reference engine.
-        "engine": "objects",
+        "engine": "arrays",
         "fast": True,  # objects engine only; False: highway-env's stock Road, lanes, IDMVehicle, Kinematics
         "prediction": None,  # online-prediction settings, read by envs.online
         # Conflict warnings from the look-aheads (envs.conflict_warnings) in info["conflicts"]:
