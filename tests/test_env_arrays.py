@@ -1,0 +1,241 @@
+"""The array engine behind rogue-highway-v0: gymnasium API, highway-env observation and action types,
+the ego in the traffic, recycling, wrecks, views and the readers of the tables."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from highway_env.envs.common.observation import KinematicObservation
+
+from roguesim import envs
+from roguesim.envs.array_road import ArrayRoad, VehicleView
+from roguesim.envs.traffic_arrays import F_SPEED, F_X, F_Y, I_CRASHED, I_TARGET, I_VID
+from roguesim.envs.traffic_kernels import lane_members, neighbours
+
+BASE = {"engine": "arrays", "prediction": False, "duration": 1000}
+
+
+def make(**config) -> envs.RogueHighwayEnv:
+    return envs.RogueHighwayEnv(config={**BASE, **config})
+
+
+def positions_after(seed: int, steps: int, **config) -> np.ndarray:
+    env = make(ego_autopilot=True, **config)
+    env.reset(seed=seed)
+    for _ in range(steps):
+        env.step(1)
+    s = envs.traffic_snapshot(env)
+    return np.column_stack([s.vehicle_id, s.x, s.y, s.speed])
+
+
+def test_arrays_is_the_default_engine():
+    env = envs.RogueHighwayEnv()
+    assert env.config["engine"] == "arrays"
+    assert isinstance(env.road, ArrayRoad)
+
+
+def test_gymnasium_env_checker_passes():
+    check_env(gym.make("roguesim.envs:rogue-highway-v0", config=BASE).unwrapped, skip_render_check=True)
+
+
+def test_same_seed_same_trajectories_other_seed_other():
+    a, b = positions_after(3, 120), positions_after(3, 120)
+    assert np.array_equal(a, b)
+    c = positions_after(4, 120)
+    assert a.shape != c.shape or not np.array_equal(a, c)
+
+
+def test_traffic_flows_and_keeps_its_count():
+    env = make(ego_autopilot=True, duration=60)
+    env.reset(seed=0)
+    first = set(envs.traffic_snapshot(env).vehicle_id.tolist())
+    for _ in range(60 * 20):
+        _, _, term, trunc, _ = env.step(1)
+        if term or trunc:
+            break
+    s = envs.traffic_snapshot(env)
+    assert len(s) == 101  # recycling replaces every vehicle that leaves
+    assert set(s.vehicle_id.tolist()) - first  # ... with new ids
+    assert 20.0 < float(np.mean(s.speed)) < 32.0  # free-flowing highway traffic
+    assert np.all(np.isin(s.lane, [0, 1, 2, 3]))
+
+
+def test_fast_kinematics_equals_highway_env_kinematics_on_views():
+    env = make()
+    env.reset(seed=1)
+    for _ in range(40):
+        obs, *_ = env.step(1)
+    stock = KinematicObservation(env, **env.config["observation"])  # pandas, over road.vehicles views
+    assert np.allclose(obs, stock.observe(), atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "observation",
+    [
+        {"type": "OccupancyGrid"},
+        {"type": "TimeToCollision"},
+        {"type": "LidarObservation"},
+        {"type": "Kinematics", "features": ["presence", "x", "y", "vx", "vy", "lat_off"]},
+    ],
+)
+def test_other_highway_env_observation_types(observation):
+    env = make(observation=observation)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(1)
+    assert env.observation_space.contains(obs)
+    assert np.any(obs != 0)
+
+
+@pytest.mark.parametrize(
+    "action, act",
+    [
+        ({"type": "DiscreteMetaAction"}, 3),  # FASTER
+        ({"type": "ContinuousAction"}, np.array([0.5, 0.0], dtype=np.float32)),
+        ({"type": "DiscreteAction"}, 7),  # full throttle, straight
+    ],
+)
+def test_highway_env_action_types_drive_the_ego(action, act):
+    env = make(action=action)
+    env.reset(seed=0)
+    x0 = float(env.vehicle.position[0])
+    for _ in range(20):
+        env.step(act)
+    assert env.vehicle.position[0] > x0 + 10.0
+    # Row 0 mirrors the ego for the traffic.
+    assert env.road.traffic.f[0, F_X] == pytest.approx(env.vehicle.position[0])
+
+
+def test_the_traffic_brakes_behind_a_braking_ego():
+    env = make(
+        action={"type": "ContinuousAction"}, lanes_count=1, normal_vehicles_count=10, rogue_vehicles_count=0
+    )
+    env.reset(seed=0)
+    road = env.road
+    members = lane_members(road.traffic.f, road.traffic.i, 1, 4.0)
+    _, rear = neighbours(road.traffic.f, members, 0, 0)
+    assert rear > 0
+    v0 = road.traffic.f[rear, F_SPEED]
+    for _ in range(40):  # hard braking for 2 s
+        env.step(np.array([-1.0, 0.0], dtype=np.float32))
+    assert env.vehicle.speed < 20.0
+    assert road.traffic.f[rear, F_SPEED] < v0 - 3.0
+    assert not road.traffic.i[rear, I_CRASHED]
+
+
+def test_a_vehicle_driven_into_the_ego_crashes_it_and_ends_the_episode():
+    env = make()
+    env.reset(seed=0)
+    t = env.road.traffic
+    row = int(t.alive_rows()[1])
+    t.f[row, F_X], t.f[row, F_Y] = env.vehicle.position[0] + 2.0, env.vehicle.position[1]
+    _, _, terminated, _, info = env.step(1)
+    assert env.vehicle.crashed and terminated
+    assert t.i[row, I_CRASHED]
+    assert {r["vehicle_id"] for r in info["collisions"]} >= {0, int(t.i[row, I_VID])}
+
+
+def test_wrecks_are_towed_after_wreck_clear_time():
+    env = make(ego_autopilot=True, terminate_on_ego_crash=False, wreck_clear_time=2.0)
+    env.reset(seed=0)
+    t = env.road.traffic
+    a, b = (int(r) for r in t.alive_rows()[1:3])
+    t.f[b, F_X], t.f[b, F_Y] = t.f[a, F_X] + 1.0, t.f[a, F_Y]
+    env.step(1)
+    wrecked = {int(t.i[a, I_VID]), int(t.i[b, I_VID])}
+    assert t.i[a, I_CRASHED] and t.i[b, I_CRASHED]
+    for _ in range(3 * 20):
+        env.step(1)
+    assert not wrecked & set(t.i[t.alive_rows(), I_VID].tolist())
+    assert len(t.alive_rows()) == 101
+
+
+def test_views_are_snapshots_of_the_rows():
+    env = make()
+    env.reset(seed=0)
+    env.step(1)
+    vehicles = env.road.vehicles
+    assert vehicles[0] is env.vehicle
+    assert len(vehicles) == 101 and all(isinstance(v, VehicleView) for v in vehicles[1:])
+    s = envs.traffic_snapshot(env)
+    assert np.array_equal([v.vehicle_id for v in vehicles], s.vehicle_id)
+    assert np.allclose([v.position for v in vehicles], s.positions)
+    assert [v.behaviour for v in vehicles[1:]] == s.behaviour[1:].tolist()
+    view = vehicles[5]
+    before = view.position.copy()
+    view.act()
+    view.step(0.05)  # views do not drive: the kernels do
+    assert np.array_equal(view.position, before)
+    assert env.road.vehicles is vehicles  # one set of views per tick
+    env.step(1)
+    assert env.road.vehicles is not vehicles
+
+
+def test_neighbour_vehicles_agree_with_the_kernels():
+    env = make(ego_autopilot=True)
+    env.reset(seed=2)
+    for _ in range(30):
+        env.step(1)
+    road, t = env.road, env.road.traffic
+    members = lane_members(t.f, t.i, 4, 4.0)
+    for row in t.alive_rows()[1:30]:
+        view = road.view(int(row))
+        for lane in range(4):
+            front, rear = road.neighbour_vehicles(view, ("0", "1", lane))
+            k_front, k_rear = neighbours(t.f, members, lane, int(row))
+            assert (front.vehicle_id if front else -1) == (t.i[k_front, I_VID] if k_front >= 0 else -1)
+            assert (rear.vehicle_id if rear else -1) == (t.i[k_rear, I_VID] if k_rear >= 0 else -1)
+
+
+def test_cut_ins_are_reported():
+    rogue = {"behaviours": {"cutin": 1.0}, "cutin": {"rate": 1.0}}
+    env = make(ego_autopilot=True, rogue_vehicles_count=30, rogue=rogue)
+    env.reset(seed=0)
+    events = []
+    for _ in range(200):
+        events += env.step(1)[4]["cut_ins"]
+    assert len(events) >= 5
+    ids = set(envs.traffic_snapshot(env).vehicle_id.tolist())
+    e = events[-1]
+    assert abs(e["to_lane"] - e["from_lane"]) == 1 and e["mobil_accepts"] is False
+    assert e["gap_front"] >= 2.0 and e["gap_rear"] >= 2.0
+    assert e["vehicle_id"] in ids or e["vehicle_id"] >= 100
+
+
+def test_lane_changes_happen_and_heavy_vehicles_keep_right():
+    env = make(ego_autopilot=True)
+    env.reset(seed=5)
+    t = env.road.traffic
+    changed = set()
+    for _ in range(400):
+        env.step(1)
+        rows = t.alive_rows()
+        changed |= set(t.i[rows[t.i[rows, I_TARGET] != t.i[rows, 7]], I_VID].tolist())
+        s = envs.traffic_snapshot(env)
+        heavy = np.isin(s.vehicle_class, ["truck", "heavy_truck"])
+        assert not np.any(heavy & (s.lane == 0) & (np.abs(s.y) < 1.0))
+    assert len(changed) >= 10
+
+
+def test_rgb_array_frames_draw_the_traffic():
+    env = envs.RogueHighwayEnv(config={**BASE, "offscreen_rendering": True}, render_mode="rgb_array")
+    env.reset(seed=0)
+    env.step(1)
+    frame = env.render()
+    assert frame.ndim == 3 and frame.shape[2] == 3 and frame.std() > 5
+    env.close()
+
+
+def test_online_predictions_run_on_the_arrays():
+    env = envs.RogueHighwayEnv(config={"engine": "arrays", "ego_autopilot": True, "duration": 1000})
+    env.reset(seed=0)
+    for _ in range(80):
+        _, _, _, _, info = env.step(1)
+    p = env.online_predictor.current
+    assert p.ready.sum() >= 10
+    s = envs.traffic_snapshot(env)
+    rogue_ids = set(s.vehicle_id[s.is_rogue].tolist())
+    assert set(p.ids[p.ready].tolist()) <= rogue_ids
+    assert "conflicts" in info
