@@ -232,6 +232,10 @@ class ArrayRoad(Road):
         v.lane = self.network.get_lane(v.lane_index)
         v.target_lane_index = (*_SEGMENT, int(i[I_TARGET]))
         v.target_speed, v.MAX_SPEED, v.MIN_SPEED = float(f[F_V0]), float(f[F_VMAX]), 0.0
+        # The driver's parameters under highway-env's (and envs.drivers') attribute names.
+        v.ACC_MAX, v.BRAKE_MAX = float(f[F_ACC_MAX]), float(f[F_BRAKE_MAX])
+        v.COMFORT_ACC_MAX, v.COMFORT_ACC_MIN = float(f[F_A]), -float(f[F_B])
+        v.TIME_WANTED, v.JAM_DISTANCE, v.POLITENESS = float(f[F_T]), float(f[F_S0]), float(f[F_POLITE])
         v.action = {"steering": float(f[F_STEER]), "acceleration": float(f[F_ACC])}
         v.crashed, v.hit, v.impact = bool(i[I_CRASHED]), False, None
         v.collidable = v.solid = v.check_collisions = True

@@ -89,6 +89,7 @@ def test_stock_variant_uses_highway_env_classes():
 
     env = envs.RogueHighwayEnv(
         config={
+            "engine": "objects",
             "fast": False,
             "prediction": False,
             "normal_vehicles_count": 5,

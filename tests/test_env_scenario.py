@@ -119,12 +119,14 @@ def test_traffic_stays_dense_around_the_ego_with_fresh_ids():
     env = make(ego_autopilot=True, duration=40)
     env.reset(seed=3)
     first_ids = {v.vehicle_id for v in env.road.vehicles}
-    seen: dict[int, int] = {}
+    seen, gone = set(first_ids), set()
     limit = env.config["traffic_length"] / 2 + env.config["recycle_margin"] + 20.0
     for _ in range(600):
         env.step(1)
-        for v in env.road.vehicles:
-            assert seen.setdefault(v.vehicle_id, id(v)) == id(v)  # an id never names two vehicles
+        now = {v.vehicle_id for v in env.road.vehicles}
+        assert not now & gone  # an id never names two vehicles: once gone, never back
+        gone |= seen - now
+        seen |= now
         snap = envs.traffic_snapshot(env)
         assert len(snap) == 21
         assert np.all(np.abs(snap.x - snap.x[0]) <= limit)

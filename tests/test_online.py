@@ -132,6 +132,7 @@ def test_straight_constant_speed_rogue_within_the_weights_own_evaluation() -> No
 
     env = envs.RogueHighwayEnv(
         config={
+            "engine": "objects",  # sets the rogue's desired speed on its vehicle object
             "normal_vehicles_count": 0,
             "rogue_vehicles_count": 1,
             "ego_autopilot": True,

@@ -35,8 +35,10 @@ def test_traffic_still_flows_after_two_and_a_half_minutes():
 
 @pytest.mark.parametrize("clear_after", [1.0, None])
 def test_wrecks_are_towed_after_wreck_clear_time(clear_after):
+    # The object engine (tests/test_env_arrays.py has the array engine's version).
     env = envs.RogueHighwayEnv(
         config={
+            "engine": "objects",
             "ego_autopilot": True,
             "terminate_on_ego_crash": False,
             "normal_vehicles_count": 10,
