@@ -623,6 +623,25 @@ class RogueHighwayEnv(HighwayEnv):
 
     def step(self, action: Action) -> tuple[Any, float, bool, bool, dict]:
         obs, reward, terminated, truncated, info = super().step(action)
+        self._predict(info)
+        return obs, reward, terminated, truncated, info
+
+    def advance(self, action: Action | None = None) -> tuple[bool, bool, dict]:
+        """`step` without the observation and the reward: (terminated, truncated, info), info with the
+        traffic's keys (time, collisions, crashes, rogue_crashes, cut_ins, and the predictor's).
+
+        For logging the traffic itself (`roguesim generate`), where the ego's observation is unused;
+        the simulation advances exactly as `step` would advance it."""
+        if self.road is None or self.vehicle is None:
+            raise RuntimeError("RogueHighwayEnv.advance() before reset(): call reset() first")
+        self.time += 1 / self.config["policy_frequency"]
+        self._simulate(action)
+        info = self._traffic_info()
+        self._predict(info)
+        return self._is_terminated(), self._is_truncated(), info
+
+    def _predict(self, info: dict) -> None:
+        """Update the online predictor (and the conflict warnings) after a step; report them in `info`."""
         op = self.online_predictor
         if op is not None:
             # Warnings need the look-ahead's arrays, so only the online predictor's; a hand-set
@@ -636,11 +655,15 @@ class RogueHighwayEnv(HighwayEnv):
                     road_bodies(self), p.ids, p.ready, p.positions, p.offsets, margin
                 )
                 info["conflicts"] = as_records(self.conflicts)
-        return obs, reward, terminated, truncated, info
 
     def _info(self, obs: Any, action: Action | None = None) -> dict:
         info = super()._info(obs, action)
-        info["time"] = float(self.time)
+        info.update(self._traffic_info())
+        return info
+
+    def _traffic_info(self) -> dict:
+        """The scenario's own info keys."""
+        info = {"time": float(self.time)}
         info["collisions"] = list(self._step_collisions)
         info["crashes"] = len(self.collisions)
         info["rogue_crashes"] = sum(1 for r in self.collisions if r["is_rogue"])

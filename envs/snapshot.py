@@ -8,6 +8,7 @@ from itertools import chain
 import numpy as np
 
 from roguesim.envs.array_road import ArrayRoad
+from roguesim.envs.config import VEHICLE_CLASSES
 from roguesim.envs.traffic_arrays import (
     F_ACC,
     F_HEADING,
@@ -17,9 +18,17 @@ from roguesim.envs.traffic_arrays import (
     F_X,
     F_Y,
     I_CRASHED,
+    I_KIND,
     I_LANE,
+    I_VCLASS,
     I_VID,
+    KIND_CODE,
+    KINDS,
 )
+
+# Row codes to names, as arrays (one take per frame instead of a list of strings).
+CLASS_NAMES = np.array(list(VEHICLE_CLASSES))
+KIND_NAMES = np.array([*KINDS, "ego"])
 
 
 @dataclass(frozen=True)
@@ -54,49 +63,70 @@ class TrafficSnapshot:
         return np.stack([self.x, self.y], axis=1)
 
 
-def _neighbour_ids(ids: np.ndarray, x: np.ndarray, lane: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Leader and follower ids by lane id and x (-1: none); ties keep road order."""
+def _neighbour_ids(
+    ids: np.ndarray, x: np.ndarray, lane: np.ndarray, group: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Leader and follower ids by lane id and x (-1: none) within each `group` (e.g. frame); ties
+    keep road order."""
     n = ids.shape[0]
     leader = np.full(n, -1, dtype=np.int64)
     follower = np.full(n, -1, dtype=np.int64)
     if n > 1:
-        order = np.lexsort((x, lane))
+        order = np.lexsort((x, lane) if group is None else (x, lane, group))
         same = lane[order][1:] == lane[order][:-1]
+        if group is not None:
+            same &= group[order][1:] == group[order][:-1]
         leader[order[:-1][same]] = ids[order[1:][same]]
         follower[order[1:][same]] = ids[order[:-1][same]]
     return leader, follower
 
 
-def _snapshot_of_rows(base) -> TrafficSnapshot:
-    """traffic_snapshot of the array engine, read from its tables (row order, the ego first)."""
-    t = base.road.traffic
+# The array engine's columns a snapshot is made of (gather_rows), in this order.
+ROW_FLOATS = (F_X, F_Y, F_HEADING, F_SPEED, F_ACC, F_LENGTH, F_WIDTH)
+ROW_INTS = (I_VID, I_LANE, I_KIND, I_VCLASS, I_CRASHED)
+
+
+def gather_rows(road: ArrayRoad) -> tuple[np.ndarray, np.ndarray]:
+    """One frame of the array engine as it is stored: (floats (n, 7): ROW_FLOATS, ints (n, 6):
+    ROW_INTS and the row index), the ego first; `row_fields` turns frames of these into snapshot
+    fields, so a logger can keep raw rows per frame and convert a whole chunk at once."""
+    t = road.traffic
     rows = t.alive_rows()
-    f, i = t.f[rows], t.i[rows]
-    ids, lane = i[:, I_VID].copy(), i[:, I_LANE].copy()
-    x, y, heading, speed = (f[:, c].copy() for c in (F_X, F_Y, F_HEADING, F_SPEED))
-    names = [t.names[r] for r in rows]
-    behaviour = _strings([b for _, b in names])
-    leader, follower = _neighbour_ids(ids, x, lane)
-    return TrafficSnapshot(
-        time=float(base.time),
-        vehicle_id=ids,
-        x=x,
-        y=y,
-        vx=speed * np.cos(heading),
-        vy=speed * np.sin(heading),
-        heading=heading,
-        speed=speed,
-        acceleration=f[:, F_ACC].copy(),
-        lane=lane,
-        length=f[:, F_LENGTH].copy(),
-        width=f[:, F_WIDTH].copy(),
-        vehicle_class=_strings([c for c, _ in names]),
-        is_rogue=(behaviour != "normal") & (behaviour != "ego"),
-        behaviour=behaviour,
-        crashed=i[:, I_CRASHED] != 0,
-        leader_id=leader,
-        follower_id=follower,
-    )
+    ints = np.empty((rows.size, len(ROW_INTS) + 1), dtype=np.int64)
+    ints[:, :-1] = t.i[np.ix_(rows, ROW_INTS)]
+    ints[:, -1] = rows
+    return t.f[np.ix_(rows, ROW_FLOATS)], ints
+
+
+def row_fields(
+    floats: np.ndarray, ints: np.ndarray, group: np.ndarray | None = None
+) -> dict[str, np.ndarray]:
+    """TrafficSnapshot's per-vehicle fields of gathered rows (`group`: the frame of each row, for
+    leader and follower; None: one frame)."""
+    f, i = floats.T.copy(), ints.T.copy()
+    x, heading, speed, lane = f[0], f[2], f[3], i[1]
+    behaviour = KIND_NAMES[i[2]]
+    behaviour[i[5] == 0] = "ego"  # row 0
+    leader, follower = _neighbour_ids(i[0], x, lane, group)
+    return {
+        "vehicle_id": i[0],
+        "x": x,
+        "y": f[1],
+        "vx": speed * np.cos(heading),
+        "vy": speed * np.sin(heading),
+        "heading": heading,
+        "speed": speed,
+        "acceleration": f[4],
+        "lane": lane,
+        "length": f[5],
+        "width": f[6],
+        "vehicle_class": CLASS_NAMES[i[3]],
+        "is_rogue": (i[2] != KIND_CODE["normal"]) & (i[5] != 0),
+        "behaviour": behaviour,
+        "crashed": i[4] != 0,
+        "leader_id": leader,
+        "follower_id": follower,
+    }
 
 
 def _strings(values: list[str]) -> np.ndarray:
@@ -107,7 +137,7 @@ def traffic_snapshot(env) -> TrafficSnapshot:
     """Snapshot every vehicle of `env` (wrapped or not); leader/follower by lane id and x."""
     base = env.unwrapped
     if isinstance(base.road, ArrayRoad):
-        return _snapshot_of_rows(base)
+        return TrafficSnapshot(time=float(base.time), **row_fields(*gather_rows(base.road)))
     vehicles = base.road.vehicles
     n = len(vehicles)
     pos = np.array([v.position for v in vehicles], dtype=np.float64).reshape(n, 2)

@@ -189,12 +189,34 @@ def _string_array(values: Any) -> pa.Array:
     """Labels as an Arrow string array, built from the few distinct values (no Python str per row)."""
     if isinstance(values, (pa.Array, pa.ChunkedArray)):
         return values.cast(pa.string())
+    labels, codes = label_codes(values)
+    return pa.DictionaryArray.from_arrays(pa.array(codes), pa.array(labels, type=pa.string())).cast(
+        pa.string()
+    )
+
+
+def label_codes(values: Any, most: int = 64) -> tuple[list[str], np.ndarray]:
+    """(distinct labels in order of first appearance, int32 code of every value).
+
+    One vectorised comparison per distinct label: a few times faster than sorting the strings
+    (np.unique) for the handful of class and behaviour names a dataset holds; more than `most`
+    distinct values fall back to np.unique."""
     arr = np.asarray(values)
     if arr.dtype.kind not in "US":
         arr = arr.astype(str)
-    uniq, codes = np.unique(arr, return_inverse=True)
-    labels = pa.array([str(u) for u in uniq], type=pa.string())
-    return pa.DictionaryArray.from_arrays(pa.array(codes.astype(np.int32)), labels).cast(pa.string())
+    codes = np.empty(arr.shape, dtype=np.int32)
+    labels: list[str] = []
+    rest = np.arange(arr.size)
+    while rest.size:
+        if len(labels) == most:
+            uniq, inverse = np.unique(arr, return_inverse=True)
+            return [str(u) for u in uniq], inverse.astype(np.int32).reshape(arr.shape)
+        label = arr.flat[rest[0]]
+        hit = arr.flat[rest] == label
+        codes.flat[rest[hit]] = len(labels)
+        labels.append(str(label))
+        rest = rest[~hit]
+    return labels, codes
 
 
 RIGHT_HANDED_NEGATED = ("y", "vy", "heading")

@@ -38,7 +38,19 @@ from roguesim.predictor.atomic import atomic_path, atomic_write_bytes, temporary
 PARQUET_OPTIONS: dict[str, Any] = {
     "compression": "zstd",
     "compression_level": 3,
-    "use_dictionary": True,
+    # Dictionary encoding for the few-valued columns only: on the float columns it only costs time
+    # (each page falls back to plain encoding) - with it on every column, writing took 2.8x longer
+    # and files were 20 % larger.
+    "use_dictionary": [
+        "episode",
+        "lane",
+        "length",
+        "width",
+        "vehicle_class",
+        "is_rogue",
+        "behaviour",
+        "crashed",
+    ],
     "write_statistics": True,
     "version": "2.6",
     "data_page_version": "1.0",

@@ -53,11 +53,18 @@ class Step:
     truncated: bool
 
 
-def run_steps(env: Any, steps: int) -> Iterator[Step]:
-    """Step a reset env up to `steps` times with the idle action; stops after the episode ends."""
+def run_steps(env: Any, steps: int, observe: bool = True) -> Iterator[Step]:
+    """Step a reset env up to `steps` times with the idle action; stops after the episode ends.
+
+    `observe=False` advances the simulation without computing observations and rewards (identical
+    traffic; for logging the traffic itself)."""
     action = idle_action(env)
+    advance = None if observe else env.unwrapped.advance
     for index in range(1, steps + 1):
-        _, _, terminated, truncated, info = env.step(action)
+        if advance is None:
+            _, _, terminated, truncated, info = env.step(action)
+        else:
+            terminated, truncated, info = advance(action)
         yield Step(index, info, bool(terminated), bool(truncated))
         if terminated or truncated:
             return

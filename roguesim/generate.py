@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from roguesim import dataset
+from roguesim import dataset, dataset_schema
 from roguesim.episode import ENV_ID, make_env, run_steps
 from roguesim.errors import RoguesimError
 from roguesim.outputs import OutputLock, check_output_directory
@@ -307,21 +307,58 @@ class _EpisodeSummary:
         rogue = columns["is_rogue"].astype(bool)
         self.vehicles.update(np.unique(ids).tolist())
         self.rogues.update(np.unique(ids[rogue]).tolist())
-        names, counts = np.unique(
-            np.asarray(columns["behaviour"], dtype=object)[rogue].astype(str), return_counts=True
-        )
-        for name, n in zip(names.tolist(), counts.tolist()):
+        names, codes = dataset_schema.label_codes(np.asarray(columns["behaviour"])[rogue])
+        for name, n in zip(names, np.bincount(codes, minlength=len(names)).tolist()):
             self.behaviour_rows[name] = self.behaviour_rows.get(name, 0) + int(n)
         self.rows += len(ids)
 
 
+class _Frames:
+    """The frames of the chunk being filled: the array engine's raw rows, turned into columns a
+    whole chunk at a time (envs.snapshot.row_fields), or one traffic snapshot per frame."""
+
+    def __init__(self, env: Any) -> None:
+        from roguesim.envs.array_road import ArrayRoad
+
+        road = env.unwrapped.road
+        self.env = env
+        self.road = road if isinstance(road, ArrayRoad) else None
+        self.items: list = []
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def record(self) -> None:
+        """Keep the current frame."""
+        from roguesim import envs
+        from roguesim.envs.snapshot import gather_rows
+
+        if self.road is not None:
+            self.items.append(gather_rows(self.road))
+        else:
+            self.items.append(_snapshot_columns(envs.traffic_snapshot(self.env), ENV_ID))
+
+    def take(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """(snapshot columns of every kept frame, rows per frame); the chunk starts empty again."""
+        from roguesim.envs.snapshot import row_fields
+
+        items, self.items = self.items, []
+        counts = np.array(
+            [len(item[0]) if self.road is not None else len(item["vehicle_id"]) for item in items]
+        )
+        if self.road is None:
+            return {name: np.concatenate([f[name] for f in items]) for name in _SNAPSHOT_FIELDS}, counts
+        group = np.repeat(np.arange(len(items)), counts)
+        floats = np.concatenate([f for f, _ in items])
+        ints = np.concatenate([i for _, i in items])
+        return row_fields(floats, ints, group), counts
+
+
 def _chunk_columns(
-    per_frame: list[dict[str, np.ndarray]], first: int, settings: GenerateSettings, index: int
+    columns: dict[str, np.ndarray], counts: np.ndarray, first: int, settings: GenerateSettings, index: int
 ) -> dict:
-    """Rows of frames first..first+len(per_frame)-1 in the dataset order (frame, vehicle_id)."""
-    counts = np.array([len(f["vehicle_id"]) for f in per_frame])
-    columns = {name: np.concatenate([f[name] for f in per_frame]) for name in _SNAPSHOT_FIELDS}
-    frame = np.repeat(np.arange(first, first + len(per_frame), dtype=np.int32), counts)
+    """Rows of frames first..first+len(counts)-1 in the dataset order (frame, vehicle_id)."""
+    frame = np.repeat(np.arange(first, first + len(counts), dtype=np.int32), counts)
     # One stable order for every frame, whatever order the road keeps its vehicles in.
     order = np.lexsort((columns["vehicle_id"], frame))
     columns = {name: values[order] for name, values in columns.items()}
@@ -345,25 +382,25 @@ def simulate_episode(
 
     seed = episode_seed(settings.seed, index)
     summary = _EpisodeSummary()
-    per_frame: list[dict[str, np.ndarray]] = []
     first = 0
 
     def flush() -> None:
-        nonlocal per_frame, first
-        if per_frame:
-            columns = _chunk_columns(per_frame, first, settings, index)
+        nonlocal first
+        if len(per_frame):
+            frames = len(per_frame)
+            columns = _chunk_columns(*per_frame.take(), first, settings, index)
             summary.add(columns)
             emit(dataset.table_from_columns(columns))
-            first += len(per_frame)
-            per_frame = []
+            first += frames
 
     env = make_env(settings.env_overrides(), seed=seed)
     try:
-        per_frame.append(_snapshot_columns(envs.traffic_snapshot(env), ENV_ID))
+        per_frame = _Frames(env)
+        per_frame.record()
         stopped_early = None
         reported = 0
-        for step in run_steps(env, settings.steps):
-            per_frame.append(_snapshot_columns(envs.traffic_snapshot(env), ENV_ID))
+        for step in run_steps(env, settings.steps, observe=False):
+            per_frame.record()
             if len(per_frame) >= CHUNK_FRAMES:
                 flush()
             if on_frames is not None and step.index - reported >= 100:
