@@ -88,6 +88,7 @@ from roguesim.envs.traffic_arrays import (
     RoadGeometry,
     TrafficArrays,
     closest_lane,
+    gather,
 )
 from roguesim.envs.traffic_kernels import collide, decide, move
 
@@ -272,7 +273,8 @@ class ArrayRoad(Road):
         rows = np.flatnonzero(on)
         x = f[rows, F_X]
         ahead, behind = rows[x >= s], rows[x < s]
-        front = self.view(int(ahead[np.argmin(f[ahead, F_X])])) if ahead.size else None
+        # Ties as the kernels (and highway-env) break them: the last leader in row order, the first follower.
+        front = self.view(int(ahead[::-1][np.argmin(f[ahead[::-1], F_X])])) if ahead.size else None
         rear = self.view(int(behind[np.argmax(f[behind, F_X])])) if behind.size else None
         return front, rear
 
@@ -299,7 +301,7 @@ class ArrayRoad(Road):
         me = self._row_of(vehicle)
         rows = rows[rows != me]
         f = self.traffic.f
-        delta = f[np.ix_(rows, (F_X, F_Y))] - np.asarray(vehicle.position, dtype=np.float64)
+        delta = gather(f, rows, (F_X, F_Y)) - np.asarray(vehicle.position, dtype=np.float64)
         lane_dist = f[rows, F_X] - float(vehicle.position[0])
         keep = np.sqrt(np.einsum("ij,ij->i", delta, delta)) < distance
         if not see_behind:

@@ -17,7 +17,7 @@ import numpy as np
 
 from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.snapshot import TrafficSnapshot
-from roguesim.envs.traffic_arrays import F_HEADING, F_LENGTH, F_SPEED, F_WIDTH, F_X, F_Y, I_VID
+from roguesim.envs.traffic_arrays import F_HEADING, F_LENGTH, F_SPEED, F_WIDTH, F_X, F_Y, I_VID, gather
 from roguesim.predictor.conflicts import constant_velocity_paths, first_conflicts_with_cv, path_headings
 
 
@@ -49,7 +49,7 @@ def road_bodies(env: Any) -> Bodies:
     if isinstance(road, ArrayRoad):
         t = road.traffic
         live = t.alive_rows()
-        f = t.f[np.ix_(live, (F_X, F_Y, F_HEADING, F_SPEED, F_LENGTH, F_WIDTH))]
+        f = gather(t.f, live, (F_X, F_Y, F_HEADING, F_SPEED, F_LENGTH, F_WIDTH))
         h, v = f[:, 2], f[:, 3]
         # The same (n, 8) layout as below: the compiled conflict search sees the same array types.
         rows = np.stack(

@@ -66,7 +66,17 @@ import numpy as np
 
 from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.errors import ConfigError
-from roguesim.envs.traffic_arrays import F_HEADING, F_SPEED, F_X, F_Y, I_KIND, I_LANE, I_VID, KIND_CODE
+from roguesim.envs.traffic_arrays import (
+    F_HEADING,
+    F_SPEED,
+    F_X,
+    F_Y,
+    I_KIND,
+    I_LANE,
+    I_VID,
+    KIND_CODE,
+    gather,
+)
 from roguesim.predictor import (
     MNNParams,
     MNNState,
@@ -225,8 +235,8 @@ def road_kinematics(env: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     if isinstance(env.road, ArrayRoad):
         t = env.road.traffic
         live = t.alive_rows()
-        f = t.f[np.ix_(live, (F_X, F_Y, F_HEADING, F_SPEED))]
-        i = t.i[np.ix_(live, (I_VID, I_LANE, I_KIND))]
+        f = gather(t.f, live, (F_X, F_Y, F_HEADING, F_SPEED))
+        i = gather(t.i, live, (I_VID, I_LANE, I_KIND))
         rogue = (i[:, 2] != KIND_CODE["normal"]) & (live != 0)  # the ego row drives as "normal"
         # The (n, 6) layout of the object path below, so compiled callers see the same array types.
         rows = np.stack([f[:, 0], f[:, 1], f[:, 3] * np.cos(f[:, 2]), i[:, 1], i[:, 0], rogue], 1)

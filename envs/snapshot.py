@@ -24,6 +24,7 @@ from roguesim.envs.traffic_arrays import (
     I_VID,
     KIND_CODE,
     KINDS,
+    gather,
 )
 
 # Row codes to names, as arrays (one take per frame instead of a list of strings).
@@ -93,9 +94,9 @@ def gather_rows(road: ArrayRoad) -> tuple[np.ndarray, np.ndarray]:
     t = road.traffic
     rows = t.alive_rows()
     ints = np.empty((rows.size, len(ROW_INTS) + 1), dtype=np.int64)
-    ints[:, :-1] = t.i[np.ix_(rows, ROW_INTS)]
+    ints[:, :-1] = gather(t.i, rows, ROW_INTS)
     ints[:, -1] = rows
-    return t.f[np.ix_(rows, ROW_FLOATS)], ints
+    return gather(t.f, rows, ROW_FLOATS), ints
 
 
 def row_fields(

@@ -94,6 +94,11 @@ class TrafficArrays:
         self.names[row] = ("", "")
 
 
+def gather(table: np.ndarray, rows: np.ndarray, columns: tuple[int, ...]) -> np.ndarray:
+    """table[rows][:, columns] in one fancy index (np.ix_ costs more than the copy at 100 rows)."""
+    return table[rows[:, None], np.array(columns)]
+
+
 def closest_lane(y: float, geometry: RoadGeometry) -> int:
     """highway-env's closest lane of a straight road: least |y - lane centre|, first lane on ties."""
     best, best_d = 0, math.inf

@@ -11,7 +11,8 @@ The driving is `envs.drivers.HumanDriver` and the rogue behaviours of `envs.vehi
   `Road.step`).
 Neighbours are those of highway-env's `Road.neighbour_vehicles`: a vehicle belongs to every lane whose
 centre is within half a lane width + 1 m of it; the leader is the nearest member at or ahead of the
-asker's x (ties: lowest row), the follower the nearest member strictly behind (ties: highest row).
+asker's x, the follower the nearest member strictly behind (ties as highway-env breaks them: the
+leader is the last of equal x in road order, i.e. the highest row, the follower the first).
 `envs.traffic_reference` computes the same tick with NumPy arrays, for tests.
 """
 
@@ -208,14 +209,24 @@ def neighbours(f, members, k, r):
             lo = mid + 1
         else:
             hi = mid
+    # highway-env's ties: the leader is the last of equal x in road (row) order, the follower the first.
     front = -1
     j = lo
-    while j < c:
-        if rows[k, j] != r:
-            front = rows[k, j]
-            break
+    while j < c and rows[k, j] == r:
         j += 1
-    rear = rows[k, lo - 1] if lo > 0 else -1
+    if j < c:
+        e = j
+        while e + 1 < c and keys[k, e + 1] == keys[k, j]:
+            e += 1
+        while rows[k, e] == r:
+            e -= 1
+        front = rows[k, e]
+    rear = -1
+    if lo > 0:
+        e = lo - 1
+        while e > 0 and keys[k, e - 1] == keys[k, lo - 1]:
+            e -= 1
+        rear = rows[k, e]
     return front, rear
 
 
@@ -339,7 +350,8 @@ def cut_in(f, i, members, lanes, r, events, n_events):
             continue
         closing = v_rear - speed
         brake = f[rear, F_BRAKE_MAX] if rear >= 0 else 6.0
-        if closing > 0 and closing * closing / (2 * (gap_rear - 1.0)) > 0.7 * brake:
+        room = gap_rear - 1.0
+        if closing > 0 and (room <= 0.0 or closing * closing / (2 * room) > 0.7 * brake):
             continue  # the follower could not stop in time
         if mobil_margin(f, i, members, r, k) > 0.0:
             continue  # an ordinary lane change, not a cut-in

@@ -170,7 +170,7 @@ def _gap(f: np.ndarray, back: np.ndarray, front: np.ndarray) -> np.ndarray:
 def neighbour_tables(f: np.ndarray, i: np.ndarray, lanes: int, width: float) -> Neighbours:
     """(front, rear), each (lanes, rows): every row's leader and follower in every lane (-1: none)."""
     # From all pairs at once: the leader is the nearest lane member at or ahead of the row's x (ties:
-    # lowest row), the follower the nearest member strictly behind (ties: highest row).
+    # highest row), the follower the nearest member strictly behind (ties: lowest row).
     n = f.shape[0]
     x, y = f[:, F_X], f[:, F_Y]
     centres = np.arange(lanes) * width
@@ -184,12 +184,12 @@ def neighbour_tables(f: np.ndarray, i: np.ndarray, lanes: int, width: float) -> 
     for k in range(lanes):
         candidate = others & member[k][None, :]
         ahead = candidate & at_or_ahead
-        # argmin keeps the first of equal minima: the lowest row.
-        nearest = np.argmin(np.where(ahead, x[None, :], np.inf), axis=1)
+        # argmin on the reversed columns keeps the last of equal minima: the highest row.
+        nearest = n - 1 - np.argmin(np.where(ahead, x[None, :], np.inf)[:, ::-1], axis=1)
         front[k] = np.where(ahead.any(axis=1), nearest, -1)
         behind = candidate & ~at_or_ahead
-        # argmax on the reversed columns keeps the last of equal maxima: the highest row.
-        nearest = n - 1 - np.argmax(np.where(behind, x[None, :], -np.inf)[:, ::-1], axis=1)
+        # argmax keeps the first of equal maxima: the lowest row.
+        nearest = np.argmax(np.where(behind, x[None, :], -np.inf), axis=1)
         rear[k] = np.where(behind.any(axis=1), nearest, -1)
     return front, rear
 
@@ -329,7 +329,8 @@ def _cut_in(
         with np.errstate(**_QUIET):
             stop = closing * closing / (2 * (gap_rear - 1.0))
             urgency = np.where(closing > 0, gap_rear / closing, gap_rear / np.maximum(v_rear, 1.0) + 10.0)
-        ok &= ~((closing > 0) & (stop > 0.7 * brake))  # the follower could not stop in time
+        # The follower could not stop in time (or is within a metre already).
+        ok &= ~((closing > 0) & ((gap_rear - 1.0 <= 0.0) | (stop > 0.7 * brake)))
         ok &= ~(_mobil_margin(f, i, nb, r, k_in) > 0.0)  # an ordinary lane change, not a cut-in
         take = ok & ((best < 0) | (urgency < best_urgency))
         best = np.where(take, k, best)

@@ -136,7 +136,8 @@ class CutInBehaviour(RogueBehaviour):
                 continue
             closing = v_rear - self.speed
             brake = getattr(rear, "BRAKE_MAX", 6.0)
-            if closing > 0 and closing * closing / (2 * (gap_rear - 1.0)) > 0.7 * brake:
+            room = gap_rear - 1.0
+            if closing > 0 and (room <= 0 or closing * closing / (2 * room) > 0.7 * brake):
                 continue  # the follower could not stop in time
             if self.mobil(lane_index):
                 continue  # an ordinary lane change, not a cut-in

@@ -378,8 +378,6 @@ def simulate_episode(
 ) -> dict[str, Any]:
     """Simulate episode `index`, handing its rows to `emit` in chunks of CHUNK_FRAMES frames (in
     order: frame, then vehicle_id); returns the episode's metadata. Memory holds one chunk."""
-    from roguesim import envs
-
     seed = episode_seed(settings.seed, index)
     summary = _EpisodeSummary()
     first = 0

@@ -221,9 +221,9 @@ def branches(f: np.ndarray, i: np.ndarray, tick: Tick) -> set[str]:
 
 def emergency_braking(f: np.ndarray, i: np.ndarray, lanes: int, width: float) -> bool:
     """Whether the emergency layer brakes some deciding row harder than IIDM behind its leader."""
-    members, counts = kernels.lane_members(f, i, lanes, width)
+    members = kernels.lane_members(f, i, lanes, width)
     for r in np.flatnonzero((i[:, I_ALIVE] == 1) & (i[:, I_EXTERNAL] == 0) & (i[:, I_CRASHED] == 0)):
-        lead = kernels.neighbours(f, members, counts, i[r, I_LANE], r)[0]
+        lead = kernels.neighbours(f, members, i[r, I_LANE], r)[0]
         if lead < 0 or f[r, F_SPEED] <= f[lead, F_SPEED]:
             continue
         v, v0 = max(f[r, F_SPEED], 0.0), max(f[r, F_V0], 1e-2)
@@ -284,11 +284,11 @@ def test_building_blocks_equal(scenes: dict[str, Scene]) -> None:
     scene = scenes["external_ego"]
     lanes, width = scene.lanes, scene.width
     for f, i in scene.states[:: len(scene.states) // 3]:
-        members, counts = kernels.lane_members(f, i, lanes, width)
+        members = kernels.lane_members(f, i, lanes, width)
         front, rear = reference.neighbour_tables(f, i, lanes, width)
         rows = np.flatnonzero(i[:, I_ALIVE])
         for k in range(lanes):
-            want = np.array([kernels.neighbours(f, members, counts, k, r) for r in rows])
+            want = np.array([kernels.neighbours(f, members, k, r) for r in rows])
             np.testing.assert_array_equal(front[k, rows], want[:, 0])
             np.testing.assert_array_equal(rear[k, rows], want[:, 1])
         assert np.count_nonzero(rear[:, rows] == 0) > 0, "the external ego follows someone"
@@ -316,21 +316,18 @@ def test_building_blocks_equal(scenes: dict[str, Scene]) -> None:
             braking = f[asker, F_SAFE_B]
             np.testing.assert_array_equal(
                 reference._safe_in(f, i, nb, asker, kk, braking),
-                [kernels.safe_in(f, i, members, counts, r, k, b) for r, b in zip(asker, braking)],
+                [kernels.safe_in(f, i, members, r, k, b) for r, b in zip(asker, braking)],
             )
             np.testing.assert_allclose(
                 reference._mobil_margin(f, i, nb, asker, kk),
-                [kernels.mobil_margin(f, i, members, counts, r, k) for r in asker],
+                [kernels.mobil_margin(f, i, members, r, k) for r in asker],
                 RTOL,
                 ATOL,
             )
             for ahead_only in (False, True):
                 np.testing.assert_array_equal(
                     reference._merge_conflict(f, nb, lanes, targets, asker, kk, lane, ahead_only),
-                    [
-                        kernels.merge_conflict(f, i, members, counts, lanes, targets, r, k, ahead_only)
-                        for r in asker
-                    ],
+                    [kernels.merge_conflict(f, i, members, lanes, targets, r, k, ahead_only) for r in asker],
                 )
 
 
@@ -621,19 +618,20 @@ def test_ties_in_x(scenes: dict[str, Scene]) -> None:
     tick = compare(f, i, scene.lanes, scene.width, scene.dt, "x on a 50 m grid")
     assert tick.n_crashed > 0  # level in one lane is on top of each other
     # The tie rules on a small table: r = 1 at x 0; rows 2 and 4 level with it, 3 and 5 ahead, 6 and 7
-    # behind, all 2.5 m from lane 0's centre (in lanes 0 and 1 with the 1 m margin): the leader is the
-    # lowest row level with or ahead of r, the follower the highest of the nearest behind.
+    # behind, all 2.5 m from lane 0's centre (in lanes 0 and 1 with the 1 m margin): as highway-env
+    # breaks ties, the leader is the highest row level with or ahead of r, the follower the lowest of
+    # the nearest behind.
     g, j = f[:8].copy(), i[:8].copy()
     j[:, I_ALIVE], j[:, I_EXTERNAL] = 1, 0
     g[:, F_Y] = scene.width / 2 + 0.5
     g[:, F_X] = [500.0, 0.0, 0.0, 10.0, 0.0, 10.0, -10.0, -10.0]
-    members, counts = kernels.lane_members(g, j, scene.lanes, scene.width)
+    members = kernels.lane_members(g, j, scene.lanes, scene.width)
     front, rear = reference.neighbour_tables(g, j, scene.lanes, scene.width)
     for lane, (r, want) in itertools.product(
-        range(scene.lanes), [(1, (2, 7)), (3, (5, 4)), (6, (7, -1)), (7, (6, -1))]
+        range(scene.lanes), [(1, (4, 6)), (3, (5, 1)), (6, (7, -1)), (7, (6, -1))]
     ):
         want = want if lane < 2 else (-1, -1)
-        assert kernels.neighbours(g, members, counts, lane, r) == want == (front[lane, r], rear[lane, r])
+        assert kernels.neighbours(g, members, lane, r) == want == (front[lane, r], rear[lane, r])
 
 
 # ----- many ticks ----------------------------------------------------------------------------------------
