@@ -348,6 +348,8 @@ class ArrayRoad(Road):
         collide(t.f, t.i, dt)
         if self.objects_vehicles:
             ego = self.objects_vehicles[0]
+            for obstacle in self.objects:  # highway-env road objects meet the ego (not the traffic rows)
+                ego.handle_collisions(obstacle, dt)
             if self.ego_external:
                 if t.i[0, I_IMPACT]:
                     ego.impact = np.array((t.f[0, F_IMPACT_X], t.f[0, F_IMPACT_Y]))

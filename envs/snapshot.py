@@ -100,14 +100,17 @@ def gather_rows(road: ArrayRoad) -> tuple[np.ndarray, np.ndarray]:
 
 
 def row_fields(
-    floats: np.ndarray, ints: np.ndarray, group: np.ndarray | None = None
+    floats: np.ndarray, ints: np.ndarray, group: np.ndarray | None = None, codes: bool = False
 ) -> dict[str, np.ndarray]:
     """TrafficSnapshot's per-vehicle fields of gathered rows (`group`: the frame of each row, for
-    leader and follower; None: one frame)."""
+    leader and follower; None: one frame). With `codes`, vehicle_class and behaviour are int codes
+    into CLASS_NAMES and KIND_NAMES instead of strings (for a logger that keeps them coded)."""
     f, i = floats.T.copy(), ints.T.copy()
     x, heading, speed, lane = f[0], f[2], f[3], i[1]
-    behaviour = KIND_NAMES[i[2]]
-    behaviour[i[5] == 0] = "ego"  # row 0
+    behaviour = i[2].copy()
+    behaviour[i[5] == 0] = len(KINDS)  # row 0: "ego"
+    if not codes:
+        behaviour = KIND_NAMES[behaviour]
     leader, follower = _neighbour_ids(i[0], x, lane, group)
     return {
         "vehicle_id": i[0],
@@ -121,7 +124,7 @@ def row_fields(
         "lane": lane,
         "length": f[5],
         "width": f[6],
-        "vehicle_class": CLASS_NAMES[i[3]],
+        "vehicle_class": i[3] if codes else CLASS_NAMES[i[3]],
         "is_rogue": (i[2] != KIND_CODE["normal"]) & (i[5] != 0),
         "behaviour": behaviour,
         "crashed": i[4] != 0,

@@ -185,6 +185,24 @@ def table_from_columns(columns: Mapping[str, Any]) -> pa.Table:
     return pa.Table.from_arrays(arrays, schema=SCHEMA)
 
 
+class Labels:
+    """A column of labels kept as int codes into a small array of names (rows are reordered and
+    encoded as codes; strings are only made for the names)."""
+
+    def __init__(self, codes: np.ndarray, names: np.ndarray) -> None:
+        self.codes, self.names = np.asarray(codes), np.asarray(names)
+
+    def __len__(self) -> int:
+        return int(self.codes.shape[0])
+
+    def __getitem__(self, index: Any) -> Labels:
+        return Labels(self.codes[index], self.names)
+
+    def __array__(self, dtype: Any = None, copy: Any = None) -> np.ndarray:
+        values = self.names[self.codes]
+        return values if dtype is None else values.astype(dtype)
+
+
 def _string_array(values: Any) -> pa.Array:
     """Labels as an Arrow string array, built from the few distinct values (no Python str per row)."""
     if isinstance(values, (pa.Array, pa.ChunkedArray)):
@@ -201,6 +219,11 @@ def label_codes(values: Any, most: int = 64) -> tuple[list[str], np.ndarray]:
     One vectorised comparison per distinct label: a few times faster than sorting the strings
     (np.unique) for the handful of class and behaviour names a dataset holds; more than `most`
     distinct values fall back to np.unique."""
+    if isinstance(values, Labels):
+        used = np.flatnonzero(np.bincount(values.codes, minlength=len(values.names)))
+        remap = np.full(len(values.names), -1, dtype=np.int32)
+        remap[used] = np.arange(used.size, dtype=np.int32)
+        return [str(n) for n in values.names[used]], remap[values.codes]
     arr = np.asarray(values)
     if arr.dtype.kind not in "US":
         arr = arr.astype(str)

@@ -307,7 +307,10 @@ class _EpisodeSummary:
         rogue = columns["is_rogue"].astype(bool)
         self.vehicles.update(np.unique(ids).tolist())
         self.rogues.update(np.unique(ids[rogue]).tolist())
-        names, codes = dataset_schema.label_codes(np.asarray(columns["behaviour"])[rogue])
+        behaviour = columns["behaviour"]
+        names, codes = dataset_schema.label_codes(
+            behaviour[rogue] if isinstance(behaviour, dataset_schema.Labels) else np.asarray(behaviour)[rogue]
+        )
         for name, n in zip(names, np.bincount(codes, minlength=len(names)).tolist()):
             self.behaviour_rows[name] = self.behaviour_rows.get(name, 0) + int(n)
         self.rows += len(ids)
@@ -340,7 +343,7 @@ class _Frames:
 
     def take(self) -> tuple[dict[str, np.ndarray], np.ndarray]:
         """(snapshot columns of every kept frame, rows per frame); the chunk starts empty again."""
-        from roguesim.envs.snapshot import row_fields
+        from roguesim.envs.snapshot import CLASS_NAMES, KIND_NAMES, row_fields
 
         items, self.items = self.items, []
         counts = np.array(
@@ -351,7 +354,10 @@ class _Frames:
         group = np.repeat(np.arange(len(items)), counts)
         floats = np.concatenate([f for f, _ in items])
         ints = np.concatenate([i for _, i in items])
-        return row_fields(floats, ints, group), counts
+        columns = row_fields(floats, ints, group, codes=True)
+        columns["vehicle_class"] = dataset_schema.Labels(columns["vehicle_class"], CLASS_NAMES)
+        columns["behaviour"] = dataset_schema.Labels(columns["behaviour"], KIND_NAMES)
+        return columns, counts
 
 
 def _chunk_columns(

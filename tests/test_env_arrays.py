@@ -239,3 +239,26 @@ def test_online_predictions_run_on_the_arrays():
     rogue_ids = set(s.vehicle_id[s.is_rogue].tolist())
     assert set(p.ids[p.ready].tolist()) <= rogue_ids
     assert "conflicts" in info
+
+
+def test_advance_moves_the_traffic_exactly_as_step():
+    def run(stepper: str) -> np.ndarray:
+        env = make(ego_autopilot=True)
+        env.reset(seed=8)
+        for _ in range(100):
+            if stepper == "step":
+                env.step(1)
+            else:
+                terminated, truncated, info = env.advance(1)
+                assert not terminated and not truncated and info["time"] == pytest.approx(env.time)
+        s = envs.traffic_snapshot(env)
+        return np.column_stack([s.vehicle_id, s.x, s.y, s.speed, s.heading])
+
+    assert np.array_equal(run("step"), run("advance"))
+
+
+def test_advance_before_reset_is_a_clear_error():
+    env = envs.RogueHighwayEnv.__new__(envs.RogueHighwayEnv)
+    env.road = env.vehicle = None
+    with pytest.raises(RuntimeError, match=r"advance\(\) before reset\(\)"):
+        env.advance()

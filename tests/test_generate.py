@@ -356,3 +356,28 @@ def test_episodes_stream_to_disk_in_chunks_with_the_same_rows(tmp_path, monkeypa
     in_memory = gen.produce_episode(settings, 0)
     assert in_memory.data == dataset.data_path(tmp_path / "d", 0, fmt).read_bytes()
     assert in_memory.metadata == dataset.metadata_path(tmp_path / "d", 0).read_bytes()
+
+
+@pytest.mark.parametrize("engine", ["arrays", "objects"])
+def test_array_rows_and_snapshots_log_the_same_bytes(tmp_path, monkeypatch, engine):
+    """The array engine's frames are logged as raw rows converted a chunk at a time; forcing the
+    per-frame traffic snapshot instead gives the same files (and the object engine logs snapshots)."""
+    import roguesim.generate as gen
+
+    settings = GenerateSettings(
+        episodes=2, duration=3.0, rogues=6, normals=20, seed=3, env_config={"engine": engine}
+    )
+    generate_dataset(tmp_path / "rows", settings, progress=False)
+    init = gen._Frames.__init__
+
+    def snapshots_only(self, env):
+        init(self, env)
+        self.road = None
+
+    monkeypatch.setattr(gen._Frames, "__init__", snapshots_only)
+    generate_dataset(tmp_path / "snapshots", settings, progress=False)
+    rows, snaps = _files(tmp_path / "rows"), _files(tmp_path / "snapshots")
+    assert rows.keys() == snaps.keys() and rows == snaps
+    table = pq.read_table(tmp_path / "rows" / sorted(k for k in rows if k.endswith(".parquet"))[0])
+    assert set(pc.unique(table["behaviour"]).to_pylist()) <= {"ego", "normal", *BEHAVIOURS}
+    assert table.num_rows == 27 * (3 * 20 + 1)
