@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 from conftest import NGSIM_HEADER
-from hypothesis import HealthCheck, example, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
@@ -381,6 +381,8 @@ def test_generate_refuses_absurd_numeric_flags_before_any_work(tmp_path_factory,
     """Through the real command line: one line naming the flag, exit 2, nothing created."""
     import subprocess
     import sys
+
+    assume(not (flag == "--seed" and value == "1000000000"))  # a valid seed (seeds go up to 2**63 - 1)
 
     out = tmp_path_factory.mktemp("flags") / "data"
     proc = subprocess.run(
