@@ -337,7 +337,9 @@ class _Frames:
         from roguesim.envs.snapshot import gather_rows
 
         if self.road is not None:
-            self.items.append(gather_rows(self.road))
+            floats, ints = gather_rows(self.road)
+            order = np.argsort(ints[:, 0], kind="stable")  # by vehicle_id: the chunk needs no sort
+            self.items.append((floats[order], ints[order]))
         else:
             self.items.append(_snapshot_columns(envs.traffic_snapshot(self.env), ENV_ID))
 
@@ -365,10 +367,13 @@ def _chunk_columns(
 ) -> dict:
     """Rows of frames first..first+len(counts)-1 in the dataset order (frame, vehicle_id)."""
     frame = np.repeat(np.arange(first, first + len(counts), dtype=np.int32), counts)
-    # One stable order for every frame, whatever order the road keeps its vehicles in.
-    order = np.lexsort((columns["vehicle_id"], frame))
-    columns = {name: values[order] for name, values in columns.items()}
-    frame = frame[order]
+    # One stable order for every frame, whatever order the road keeps its vehicles in (frames
+    # recorded in that order already skip the sort).
+    ids = columns["vehicle_id"]
+    if not ((frame[1:] > frame[:-1]) | (ids[1:] > ids[:-1])).all():
+        order = np.lexsort((ids, frame))
+        columns = {name: values[order] for name, values in columns.items()}
+        frame = frame[order]
     columns["frame"] = frame
     # frame / f is the double nearest the true time, so it does not drift like a running sum.
     columns["time"] = frame / float(settings.frequency)
