@@ -28,6 +28,7 @@ numba_cache_dir()  # before the first @njit(cache=True): compiled kernels go to 
 
 from numba import njit  # noqa: E402
 
+from roguesim.envs import drivers  # noqa: E402
 from roguesim.envs.traffic_arrays import (  # noqa: E402
     E_BRAKING,
     E_FOLLOWER,
@@ -105,19 +106,9 @@ COLLISION_MARGIN = 1e-6  # [m] slack of the broad phase
 # ----- car following -----------------------------------------------------------------------------------
 
 
-@njit(cache=True)
-def iidm(v, v0, z, a, b):
-    """envs.drivers.iidm: improved IDM acceleration (delta = 4)."""
-    if v <= v0:
-        r = v / v0
-        free = a * (1.0 - r * r * r * r)
-        if z >= 1.0:
-            return a * (1.0 - z * z)
-        if free <= 0.0 or z <= 0.0:
-            return free
-        return free * (1.0 - z ** (2.0 * a / free))
-    free = -b * (1.0 - (v0 / v) ** (a * 4.0 / b))
-    return free + a * (1.0 - z * z) if z >= 1.0 else free
+# The scalar formulas are envs.drivers' (the object engine's), compiled: one implementation of each.
+iidm = njit(cache=True)(drivers.iidm)
+min_jerk = njit(cache=True)(drivers.min_jerk)
 
 
 @njit(cache=True)
@@ -372,17 +363,6 @@ def cut_in(f, i, members, lanes, r, events, n_events):
 
 
 # ----- lateral control -----------------------------------------------------------------------------------
-
-
-@njit(cache=True)
-def min_jerk(u):
-    """envs.drivers.min_jerk: the ramp from 0 to 1 over u in [0, 1] and its derivative."""
-    if u >= 1.0:
-        return 1.0, 0.0
-    if u <= 0.0:
-        return 0.0, 0.0
-    u2 = u * u
-    return u2 * u * (10.0 - 15.0 * u + 6.0 * u2), 30.0 * u2 * (1.0 - 2.0 * u + u2)
 
 
 @njit(cache=True)
