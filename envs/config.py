@@ -208,6 +208,8 @@ def validate(config: Mapping) -> None:
             _fail(key, config[key], "expected true or false")
     if config["engine"] not in ENGINES:
         _fail("engine", config["engine"], f"expected one of {', '.join(map(repr, ENGINES))}")
+    if config["engine"] == "arrays" and not config["fast"]:
+        _fail("fast", config["fast"], "highway-env's stock classes run on engine 'objects' only (set both)")
     if _number("speed_limit", config["speed_limit"]) <= 0:
         _fail("speed_limit", config["speed_limit"], "must be positive")
     length = _number("traffic_length", config["traffic_length"])

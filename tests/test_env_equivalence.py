@@ -1,4 +1,4 @@
-"""The fast road gives the normal vehicles the same trajectories as highway-env's stock classes."""
+"""The object engine's fast road gives the same trajectories as highway-env's stock classes."""
 
 from __future__ import annotations
 
@@ -8,7 +8,9 @@ from roguesim import envs
 
 
 def _episode(fast: bool, steps: int, seed: int, **config) -> tuple[list, list]:
-    env = envs.RogueHighwayEnv(config={"fast": fast, "prediction": False, "duration": 1000, **config})
+    env = envs.RogueHighwayEnv(
+        config={"engine": "objects", "fast": fast, "prediction": False, "duration": 1000, **config}
+    )
     obs, _ = env.reset(seed=seed)
     snaps, observations = [envs.traffic_snapshot(env)], [obs]
     for _ in range(steps):
@@ -63,7 +65,7 @@ def test_fast_and_stock_agree_with_a_driven_ego():
     actions = [3, 3, 0, 1, 1, 2, 4, 1] * 15
 
     def run(fast):
-        env = envs.RogueHighwayEnv(config={"fast": fast, "prediction": False, **config})
+        env = envs.RogueHighwayEnv(config={"engine": "objects", "fast": fast, "prediction": False, **config})
         obs, _ = env.reset(seed=12)
         out = [(obs, envs.traffic_snapshot(env))]
         for a in actions:

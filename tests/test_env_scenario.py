@@ -56,10 +56,10 @@ def test_check_env_passes():
     check_env(make().unwrapped, skip_render_check=True)
 
 
-@pytest.mark.parametrize("fast", [True, False])
-def test_reset_with_seed_is_deterministic(fast):
+@pytest.mark.parametrize("engine, fast", [("arrays", True), ("objects", True), ("objects", False)])
+def test_reset_with_seed_is_deterministic(engine, fast):
     def run(seed):
-        env = make(fast=fast, ego_autopilot=True)
+        env = make(engine=engine, fast=fast, ego_autopilot=True)
         env.reset(seed=seed)
         for _ in range(30):
             env.step(1)
