@@ -45,8 +45,9 @@ def scenario(n_vehicles: int, engine: str, fast: bool = True, prediction: bool =
     }
 
 
-def updates_per_second(config: dict, steps: int, seed: int = 0, warmup: int = 20) -> float:
-    """(vehicles + ego) x steps per CPU second of env.step() after `warmup` untimed steps."""
+def updates_per_second(config: dict, steps: int, seed: int = 0, warmup: int = 70) -> float:
+    """(vehicles + ego) x steps per CPU second of env.step() after `warmup` untimed steps (70: past the
+    3 s of history after which the look-aheads, and their cost, start)."""
     env = envs.RogueHighwayEnv(config=config)
     env.reset(seed=seed)
     for _ in range(warmup):
@@ -133,16 +134,23 @@ def main(argv: list[str] | None = None) -> None:
         print(f"{'SUMO (libsumo, IDM + LC2013)':<36} {ref / 101:9.0f} {ref:14.3g} {1.0:7.2f}")
     print(f"arrays / objects (fast): {rates['arrays'] / rates['objects, fast classes']:.1f}x")
 
-    print("\nscaling at the default density (arrays engine; same run)")
     print(
-        f"{'vehicles':>8} {'us/vehicle-step':>16} {'veh-updates/s':>14} {'SUMO veh-upd/s':>15} {'x SUMO':>7}"
+        "\nscaling at the default density (arrays engine; + look-ahead: the default predictor and warnings)"
+    )
+    print(
+        f"{'vehicles':>8} {'us/vehicle-step':>16} {'veh-updates/s':>14} {'+ look-ahead':>13} "
+        f"{'SUMO veh-upd/s':>15} {'x SUMO':>7} {'look-ahead x SUMO':>18}"
     )
     for n in sizes:
         k = steps if n <= 1000 else max(steps // 10, 20)
         r = best(scenario(n, "arrays"), k, repeats, seed)
+        p = max(
+            updates_per_second(scenario(n, "arrays", prediction=True), max(k // 4, 10), seed)
+            for _ in range(repeats if n <= 1000 else 1)
+        )
         s = sumo_rates.get(n) if sumo_rates else None
-        sumo_cols = f"{s:15.3g} {r / s:7.2f}" if s else f"{'-':>15} {'-':>7}"
-        print(f"{n:8d} {1e6 / r:16.2f} {r:14.3g} {sumo_cols}")
+        sumo_cols = f"{s:15.3g} {r / s:7.2f} {p / s:18.2f}" if s else f"{'-':>15} {'-':>7} {'-':>18}"
+        print(f"{n:8d} {1e6 / r:16.2f} {r:14.3g} {p:13.3g} {sumo_cols}")
 
     print(
         "\n`generate` rows per CPU second, default scenario, 1 worker, "
