@@ -9,7 +9,9 @@ the conflict study passes the rogues' constant-velocity paths to compare with th
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 from itertools import chain
 from typing import Any, NamedTuple
 
@@ -17,8 +19,14 @@ import numpy as np
 
 from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.snapshot import TrafficSnapshot
-from roguesim.envs.traffic_arrays import F_HEADING, F_LENGTH, F_SPEED, F_WIDTH, F_X, F_Y, I_VID, gather
-from roguesim.predictor.conflicts import constant_velocity_paths, first_conflicts_with_cv, path_headings
+from roguesim.envs.traffic_arrays import F_HEADING, F_LENGTH, F_SPEED, F_WIDTH, F_X, F_Y, I_VID
+from roguesim.predictor.cache import numba_cache_dir
+from roguesim.predictor.conflicts import (
+    constant_velocity_paths,
+    first_conflicts_with_cv,
+    lookahead_conflicts,
+    path_headings,
+)
 
 
 class Bodies(NamedTuple):
@@ -49,15 +57,33 @@ def road_bodies(env: Any) -> Bodies:
     if isinstance(road, ArrayRoad):
         t = road.traffic
         live = t.alive_rows()
-        f = gather(t.f, live, (F_X, F_Y, F_HEADING, F_SPEED, F_LENGTH, F_WIDTH))
-        h, v = f[:, 2], f[:, 3]
-        # The same (n, 8) layout as below: the compiled conflict search sees the same array types.
-        rows = np.stack(
-            [t.i[live, I_VID], f[:, 0], f[:, 1], v * np.cos(h), v * np.sin(h), h, f[:, 4], f[:, 5]], 1
-        )
+        h = t.f[live, F_HEADING]
+        # The same (n, 8) layout as below (the compiled conflict search sees the same array types),
+        # filled by one compiled pass from NumPy's cos and sin of the headings.
+        rows = np.empty((len(live), 8))
+        _compiled_bodies()(t.f, t.i, live, np.cos(h), np.sin(h), rows)
     else:
         rows = _object_rows(road.vehicles)
     return Bodies(rows[:, 0].astype(np.int64), rows[:, 1:3], rows[:, 3:5], rows[:, 5].copy(), rows[:, 6:8])
+
+
+@functools.cache
+def _compiled_bodies() -> Callable:
+    """`_bodies_kernel` compiled by numba (cached on disk)."""
+    numba_cache_dir()
+    import numba
+
+    return numba.njit(nogil=True, cache=True)(_bodies_kernel)
+
+
+def _bodies_kernel(f, i, live, cos_h, sin_h, rows):  # noqa: ANN001, ANN202
+    """The array engine's rows of `_object_rows` (velocity = speed * (cos, sin) of the heading)."""
+    for r in range(live.shape[0]):
+        row = live[r]
+        v = f[row, F_SPEED]
+        rows[r, 0], rows[r, 1], rows[r, 2] = float(i[row, I_VID]), f[row, F_X], f[row, F_Y]
+        rows[r, 3], rows[r, 4], rows[r, 5] = v * cos_h[r], v * sin_h[r], f[row, F_HEADING]
+        rows[r, 6], rows[r, 7] = f[row, F_LENGTH], f[row, F_WIDTH]
 
 
 def _object_rows(vehicles: list) -> np.ndarray:
@@ -105,10 +131,35 @@ def conflict_warnings(
 
     `ids`, `ready`, `positions` (n, N, 2) and `offsets` (N,) are a step's look-ahead (the online
     predictor's `Predictions`); only ready rows warn. Every vehicle of `bodies` (or of a snapshot)
-    is a possible other party, moving at its current velocity.
+    is a possible other party, moving at its current velocity. backend "numba": one compiled pass
+    (`predictor.conflicts.lookahead_conflicts`); "numpy": the NumPy reference search. The two are
+    equal bit for bit (tests/test_env_conflicts.py).
     """
     if isinstance(bodies, TrafficSnapshot):
         bodies = bodies_of(bodies)
+    if backend == "numba":
+        # One compiled pass (predictor.conflicts.lookahead_conflicts), equal to the search below.
+        ids = np.asarray(ids, dtype=np.int64)
+        use = np.asarray(ready, dtype=bool)
+        if not use.any() or len(bodies.ids) == 0:
+            return no_warnings()
+        found = lookahead_conflicts(
+            positions,
+            use,
+            rows_of(bodies.ids, ids),
+            bodies.positions,
+            bodies.velocities,
+            bodies.headings,
+            bodies.dims,
+            offsets,
+            margin,
+        )
+        return {
+            "rogue_ids": ids[found.a],
+            "other_ids": bodies.ids[found.b],
+            "time_to_conflict": found.time,
+            "where": found.point,
+        }
     use = np.asarray(ready, dtype=bool)
     if not use.any() or len(bodies.ids) == 0:
         return no_warnings()
@@ -140,6 +191,34 @@ def conflict_warnings(
         "time_to_conflict": found.time,
         "where": found.point,
     }
+
+
+def rows_of(table_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
+    """(n,) row of each of `ids` in `table_ids` (its last occurrence, as a dict keeps it), -1 if absent."""
+    table_ids = np.asarray(table_ids, dtype=np.int64)
+    ids = np.asarray(ids, dtype=np.int64)
+    out = np.empty(len(ids), np.int64)
+    _compiled_rows_of()(table_ids, ids, out)
+    return out
+
+
+@functools.cache
+def _compiled_rows_of() -> Callable:
+    """`_rows_of_kernel` compiled by numba (cached on disk)."""
+    numba_cache_dir()
+    import numba
+
+    return numba.njit(nogil=True, cache=True)(_rows_of_kernel)
+
+
+def _rows_of_kernel(table_ids, ids, out):  # noqa: ANN001, ANN202
+    """out[i] = last row of table_ids equal to ids[i], or -1 (tens of ids against a hundred rows)."""
+    for i in range(ids.shape[0]):
+        out[i] = -1
+        for j in range(table_ids.shape[0] - 1, -1, -1):
+            if table_ids[j] == ids[i]:
+                out[i] = j
+                break
 
 
 def as_records(warnings: dict) -> list[dict]:

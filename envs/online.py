@@ -55,6 +55,7 @@ slots grows only with the largest number of rogue vehicles on the road at once.
 from __future__ import annotations
 
 import difflib
+import functools
 import math
 import os
 from collections.abc import Callable, Mapping
@@ -75,7 +76,6 @@ from roguesim.envs.traffic_arrays import (
     I_LANE,
     I_VID,
     KIND_CODE,
-    gather,
 )
 from roguesim.predictor import (
     MNNParams,
@@ -85,8 +85,9 @@ from roguesim.predictor import (
     mnn_prime,
     mnn_step,
 )
+from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.context import frame_context
-from roguesim.predictor.kernels import BACKENDS, rollout_positions
+from roguesim.predictor.kernels import BACKENDS, horizon_positions, mnn_step_rows, rollout_positions
 from roguesim.predictor.mnn import horizon_offsets
 
 __all__ = [
@@ -112,7 +113,9 @@ def default_prediction_config() -> dict:
         "horizon": 5.0,  # look-ahead [s]
         "history": 3.0,  # observed history a vehicle needs before it gets a look-ahead [s]
         "accuracy": True,  # keep predictions until their horizon and score them (live RMSE)
-        "backend": "numba",  # roll-out kernel: "numba" (fast) or "numpy" (predictor.mnn_rollout)
+        # "numba": compiled step and roll-out (fast); "numpy": the NumPy reference of both
+        # (predictor.mnn_rollout), the same numbers (the step to the bit), slower.
+        "backend": "numba",
     }
 
 
@@ -232,17 +235,48 @@ def road_kinematics(env: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
     also builds strings and neighbour links: about 240 us for 100 vehicles against about 60 us);
     tests/test_online.py checks them equal to the snapshot's.
     """
+    rows, _ = _kinematics_rows(env)
+    return rows[:, 4].astype(np.int64), rows[:, :2], rows[:, 2], rows[:, 3].astype(np.int64), rows[:, 5] != 0
+
+
+def _kinematics_rows(env: Any) -> tuple[np.ndarray, np.ndarray]:
+    """x, y, vx, lane, id, is_rogue of every vehicle (n, 6) and the rows of the rogue ones."""
     if isinstance(env.road, ArrayRoad):
         t = env.road.traffic
         live = t.alive_rows()
-        f = gather(t.f, live, (F_X, F_Y, F_HEADING, F_SPEED))
-        i = gather(t.i, live, (I_VID, I_LANE, I_KIND))
-        rogue = (i[:, 2] != KIND_CODE["normal"]) & (live != 0)  # the ego row drives as "normal"
-        # The (n, 6) layout of the object path below, so compiled callers see the same array types.
-        rows = np.stack([f[:, 0], f[:, 1], f[:, 3] * np.cos(f[:, 2]), i[:, 1], i[:, 0], rogue], 1)
-    else:
-        rows = _object_rows(env.road.vehicles)
-    return rows[:, 4].astype(np.int64), rows[:, :2], rows[:, 2], rows[:, 3].astype(np.int64), rows[:, 5] != 0
+        # NumPy's cos, as the snapshot computes vx; the table is read by one compiled pass.
+        cos_h = np.cos(t.f[live, F_HEADING])
+        rows, rogue = np.empty((len(live), 6)), np.empty(len(live), np.int64)
+        n_rogue = _compiled_kinematics()(t.f, t.i, live, cos_h, KIND_CODE["normal"], rows, rogue)
+        return rows, rogue[:n_rogue]
+    rows = _object_rows(env.road.vehicles)
+    return rows, np.flatnonzero(rows[:, 5])
+
+
+@functools.cache
+def _compiled_kinematics() -> Callable:
+    """`_kinematics_kernel` compiled by numba (cached on disk)."""
+    numba_cache_dir()
+    import numba
+
+    return numba.njit(nogil=True, cache=True)(_kinematics_kernel)
+
+
+def _kinematics_kernel(f, i, live, cos_h, normal, rows, rogue):  # noqa: ANN001, ANN202
+    """The array engine's rows of `_object_rows` (vx = speed * cos(heading), ids and lanes as
+    floats, as np.stack made them) and the rogue rows (not "normal", not the ego row 0)."""
+    n_rogue = 0
+    for r in range(live.shape[0]):
+        row = live[r]
+        is_rogue = i[row, I_KIND] != normal and row != 0  # the ego row drives as "normal"
+        rows[r, 0], rows[r, 1] = f[row, F_X], f[row, F_Y]
+        rows[r, 2] = f[row, F_SPEED] * cos_h[r]
+        rows[r, 3], rows[r, 4] = float(i[row, I_LANE]), float(i[row, I_VID])
+        rows[r, 5] = 1.0 if is_rogue else 0.0
+        if is_rogue:
+            rogue[n_rogue] = r
+            n_rogue += 1
+    return n_rogue
 
 
 def _object_rows(vehicles: list) -> np.ndarray:
@@ -323,6 +357,16 @@ class OnlinePredictor:
                 f"{params.horizon[-1] * params.dt:g} s ahead"
             )
         self._context: np.ndarray | None = None
+        # Read once (params are immutable): each property costs about a microsecond per step.
+        self._n_in, self._state_size, self._warmup = params.n_inputs, params.state_size, params.warmup
+        self._context_inputs = params.context_inputs
+        # The compiled path's observation grid: indices into the roll-out and their weights.
+        j = np.arange(1, self.n_out + 1)
+        if k > 1:
+            frac = self._frac.reshape(-1)
+            self._grid_plan = (self._lo.astype(np.int64), self._hi.astype(np.int64), 1.0 - frac, frac)
+        else:
+            self._grid_plan = (s * j, s * j, np.ones(self.n_out), np.zeros(self.n_out))
         self._allocate(0)
         self.reset()
 
@@ -371,7 +415,7 @@ class OnlinePredictor:
         self._age[:] = 0
         self._free = list(range(self._capacity))
         self._slots: dict[int, int] = {}
-        self._last_ids: np.ndarray | None = None
+        self._last_ids: bytes | None = None
         self._last_rows = np.zeros(0, dtype=np.int64)
         self._step = -1
         J = len(self.horizons_s)
@@ -390,11 +434,16 @@ class OnlinePredictor:
     def update(self, env: Any) -> Predictions:
         """Observe the rogue vehicles of `env` (wrapped or not) and refresh their look-ahead."""
         base = env.unwrapped
-        if self.params.context_inputs:
+        if self._context_inputs:
             # The traffic context of every rogue, from the kinematics of every vehicle on the road.
-            ids, pos, vx, lane, rogue = road_kinematics(base)
-            idx = np.flatnonzero(rogue)
-            context = frame_context(pos[:, 0], lane, vx, idx, self.params.context_inputs)
+            rows, idx = _kinematics_rows(base)
+            ids, pos, vx, lane = (
+                rows[:, 4].astype(np.int64),
+                rows[:, :2],
+                rows[:, 2],
+                rows[:, 3].astype(np.int64),
+            )
+            context = frame_context(pos[:, 0], lane, vx, idx, self._context_inputs, backend=self.backend)
             return self.observe(ids[idx], pos[idx], float(base.time), context)
         rogues = [v for v in base.road.vehicles if getattr(v, "is_rogue", False)]
         ids = np.fromiter((v.vehicle_id for v in rogues), dtype=np.int64, count=len(rogues))
@@ -411,11 +460,11 @@ class OnlinePredictor:
         """
         ids = np.asarray(ids, dtype=np.int64).reshape(-1)
         positions = np.asarray(positions, dtype=np.float64).reshape(len(ids), 2)
-        C = len(self.params.context_inputs)
+        C = len(self._context_inputs)
         if C:
             if context is None:
                 raise ConfigError(
-                    f"online predictor: the weights read context {list(self.params.context_inputs)}; "
+                    f"online predictor: the weights read context {list(self._context_inputs)}; "
                     f"observe() was given none"
                 )
             context = np.asarray(context, dtype=np.float64).reshape(len(ids), C)
@@ -423,13 +472,25 @@ class OnlinePredictor:
         rows = self._assign_slots(ids)
         self._step += 1
         age = self._age[rows]  # observations already seen of each vehicle (0: first sight)
+        if self.backend == "numba":
+            ready, out = self._advance_compiled(rows, age, positions)
+        else:
+            ready, out = self._advance(rows, age, positions)
+        self._age[rows] = age + 1
+        self.current = Predictions(float(time), ids, ready, positions, out, self.offsets)
+        return self.current
+
+    def _advance(
+        self, rows: np.ndarray, age: np.ndarray, positions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Feed, look ahead and score one observation in NumPy (the reference); (ready, positions)."""
         k, hist = self.phases, self.phases + 1
         self._pos_hist[rows, age % hist] = positions
         self._feed(rows, age, positions)
         ready = age >= self.n_history - 1  # n_history positions seen, this one included
         n_ready = int(np.count_nonzero(ready))
         # Once every vehicle is ready (the usual case) a slice selects them all without copies.
-        sel = slice(None) if n_ready == len(ids) else ready
+        sel = slice(None) if n_ready == len(rows) else ready
         if n_ready:
             state = MNNState(self._state[rows[sel], age[sel] % k], self.params.sizes)
             if self.params.kind == "horizon":
@@ -437,7 +498,7 @@ class OnlinePredictor:
             else:
                 grid = rollout_positions(self.params, state, positions[sel], self._roll_steps, self.backend)
             look = self._to_observation_grid(grid)
-        if n_ready == len(ids):
+        if n_ready == len(rows):
             out = look if n_ready else np.zeros((0, self.n_out, 2))
         else:
             out = np.repeat(
@@ -449,13 +510,91 @@ class OnlinePredictor:
             self._score(rows, positions)
             if n_ready:
                 self._issue(rows[sel], age[sel], positions[sel], look)
-        self._age[rows] = age + 1
-        self.current = Predictions(float(time), ids, ready, positions, out, self.offsets)
-        return self.current
+        return ready, out
+
+    def _advance_compiled(
+        self, rows: np.ndarray, age: np.ndarray, positions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """`_advance` in three compiled passes around the network's NumPy calls, equal bit for bit
+        (tests/test_online.py): the per-step chain of small array operations cost more than the
+        network itself."""
+        prepare, look = _compiled_online()
+        n, n_in = len(rows), self._n_in
+        positions = np.ascontiguousarray(positions)
+        context = np.zeros((n, 0)) if self._context is None else np.ascontiguousarray(self._context)
+        u, flat, first = np.empty((n, n_in)), np.empty(n, np.int64), np.empty(n, np.bool_)
+        ready = np.empty(n, np.bool_)
+        r_idx, r_flat, r_last, r_pos = (
+            np.empty(n, np.int64),
+            np.empty(n, np.int64),
+            np.empty((n, 2)),
+            np.empty((n, 2)),
+        )
+        n_fed, n_ready, n_first = prepare(
+            self._pos_hist,
+            rows,
+            age,
+            positions,
+            context,
+            self.phases,
+            self.substeps,
+            self.n_history,
+            u,
+            flat,
+            first,
+            ready,
+            r_idx,
+            r_flat,
+            r_last,
+            r_pos,
+        )
+        table = self._state.reshape(-1, self._state_size)  # a view: rows are slot * k + phase
+        if n_fed:
+            flat, u = flat[:n_fed], u[:n_fed]
+            if self._warmup > 0 and n_first:
+                # A phase's first difference: warm up as in training (the reference's own calls).
+                idx = np.flatnonzero(first[:n_fed])
+                sub = MNNState(table[flat[idx]], self.params.sizes)
+                mnn_prime(self.params, sub, u[idx])
+                table[flat[idx]] = sub.data
+            for _ in range(self.substeps):
+                mnn_step_rows(self.params, table, flat, u)
+        r_idx, r_flat, r_pos = r_idx[:n_ready], r_flat[:n_ready], r_pos[:n_ready]
+        if not n_ready:
+            grid = np.zeros((0, self._roll_steps + 1, 2))
+        elif self.params.kind == "horizon":
+            grid = horizon_positions(self.params, table, r_flat, r_last[:n_ready], r_pos, self._roll_steps)
+        else:
+            state = MNNState(table[r_flat], self.params.sizes)
+            grid = rollout_positions(self.params, state, r_pos, self._roll_steps, self.backend)
+        out = np.empty((n, self.n_out, 2))
+        look(
+            grid,
+            r_idx,
+            positions,
+            self._grid_plan[0],
+            self._grid_plan[1],
+            self._grid_plan[2],
+            self._grid_plan[3],
+            self.phases > 1,
+            out,
+            self.accuracy_enabled,
+            rows,
+            age,
+            self._pos_hist,
+            self._step,
+            self._h_steps,
+            self._pending,
+            self._issued,
+            self._sse,
+            self._count,
+        )
+        return ready, out
 
     def _assign_slots(self, ids: np.ndarray) -> np.ndarray:
         """Slot of each id; ids gone from the road free theirs, new ids take a fresh one."""
-        if self._last_ids is not None and np.array_equal(ids, self._last_ids):
+        key = ids.tobytes()  # exact for int64 ids, and cheaper than np.array_equal
+        if key == self._last_ids:
             return self._last_rows  # the same vehicles in the same order as last time
         id_list = ids.tolist()
         present = set(id_list)
@@ -474,7 +613,7 @@ class OnlinePredictor:
                 self._slot_id[slot] = vid
             rows[i] = slot
         rows.setflags(write=False)
-        self._last_ids, self._last_rows = ids.copy(), rows
+        self._last_ids, self._last_rows = key, rows
         return rows
 
     def _release(self, slot: int) -> None:
@@ -567,14 +706,17 @@ class OnlinePredictor:
         prediction at that horizon has matured yet.
         """
 
+        counts = self._count.tolist()
+
         def rmse(sse: np.ndarray) -> list:
-            return [float(np.sqrt(e / c)) if c else None for e, c in zip(sse.tolist(), self._count.tolist())]
+            # math.sqrt: the same correctly rounded root as np.sqrt, without a NumPy call per value.
+            return [math.sqrt(e / c) if c else None for e, c in zip(sse.tolist(), counts)]
 
         return {
             "horizons": list(self.horizons_s),
             "mnn": rmse(self._sse[:, 0]),
             "cv": rmse(self._sse[:, 1]),
-            "count": self._count.tolist(),
+            "count": counts,
         }
 
     def rmse(self) -> dict[float, float]:
@@ -647,3 +789,145 @@ def configured_predictor(env: Any) -> OnlinePredictor | None:
     if current is not None and current.settings == settings and current.obs_dt == obs_dt:
         return current
     return OnlinePredictor.from_settings(settings, obs_dt)
+
+
+# ---- the compiled passes of OnlinePredictor._advance_compiled -------------------------------------
+
+
+@functools.cache
+def _compiled_online() -> tuple[Callable, Callable]:
+    """`_prepare_kernel` and `_look_kernel` compiled by numba (cached on disk)."""
+    numba_cache_dir()
+    import numba
+
+    jit = numba.njit(nogil=True, cache=True)
+    return jit(_prepare_kernel), jit(_look_kernel)
+
+
+def _prepare_kernel(
+    pos_hist,
+    rows,
+    age,
+    positions,
+    context,
+    k,
+    s,
+    n_history,
+    u,
+    flat,
+    first,
+    ready,
+    r_idx,
+    r_flat,
+    r_last,
+    r_pos,
+):  # noqa: ANN001, ANN202
+    """The position history, the fed vehicles' inputs and the ready vehicles' rows (`_advance`'s
+    first lines and `_feed`'s gathers): the fed (age >= k) in road order get u (difference over k
+    observations, / s, then the context), their state row slot * k + phase and whether it is
+    their phase's first difference; the ready get their index, state row, last difference and
+    position. Returns the counts of fed, ready and first differences."""
+    hist = k + 1
+    n_fed, n_ready, n_first = 0, 0, 0
+    C = context.shape[1]
+    for r in range(rows.shape[0]):
+        row, a = rows[r], age[r]
+        px, py = positions[r, 0], positions[r, 1]
+        pos_hist[row, a % hist, 0] = px
+        pos_hist[row, a % hist, 1] = py
+        is_ready = a >= n_history - 1  # n_history positions seen, this one included
+        ready[r] = is_ready
+        if a < k:
+            continue  # n_history > k: a vehicle not fed yet is not ready either
+        prev = (a - k) % hist
+        dx, dy = px - pos_hist[row, prev, 0], py - pos_hist[row, prev, 1]
+        if s > 1:
+            u[n_fed, 0], u[n_fed, 1] = dx / s, dy / s
+        else:
+            u[n_fed, 0], u[n_fed, 1] = dx, dy
+        for c in range(C):
+            u[n_fed, 2 + c] = context[r, c]
+        flat[n_fed] = row * k + a % k
+        first[n_fed] = a < 2 * k
+        n_first += a < 2 * k
+        n_fed += 1
+        if is_ready:
+            r_idx[n_ready] = r
+            r_flat[n_ready] = row * k + a % k
+            r_last[n_ready, 0], r_last[n_ready, 1] = dx / s, dy / s
+            r_pos[n_ready, 0], r_pos[n_ready, 1] = px, py
+            n_ready += 1
+    return n_fed, n_ready, n_first
+
+
+def _look_kernel(
+    grid,
+    r_idx,
+    positions,
+    g_lo,
+    g_hi,
+    g_keep,
+    g_frac,
+    interp,
+    out,
+    score,
+    rows,
+    age,
+    pos_hist,
+    step,
+    h_steps,
+    pending,
+    issued,
+    sse,
+    count,
+):  # noqa: ANN001, ANN202
+    """`_advance`'s last part: the look-ahead on the observation grid (`_to_observation_grid`; not
+    ready: the current position), then `_score` (sums over vehicles in road order, as NumPy's
+    reduction adds them) and `_issue`."""
+    n, N = out.shape[0], out.shape[1]
+    for r in range(n):
+        for t in range(N):
+            out[r, t, 0], out[r, t, 1] = positions[r, 0], positions[r, 1]
+    for q in range(r_idx.shape[0]):
+        r = r_idx[q]
+        for t in range(N):
+            a, b = g_lo[t], g_hi[t]
+            for c in range(2):
+                if interp:
+                    out[r, t, c] = grid[q, a, c] * g_keep[t] + grid[q, b, c] * g_frac[t]
+                else:
+                    out[r, t, c] = grid[q, a, c]
+    if not score:
+        return
+    R, J = pending.shape[1], h_steps.shape[0]
+    for j in range(J):
+        issued_at = step - h_steps[j]
+        slot = issued_at % R
+        acc0, acc1, valid = 0.0, 0.0, 0
+        for r in range(n):
+            row = rows[r]
+            if issued[row, slot] != issued_at:
+                continue
+            valid += 1
+            ex = pending[row, slot, j, 0, 0] - positions[r, 0]
+            ey = pending[row, slot, j, 0, 1] - positions[r, 1]
+            acc0 += ex * ex + ey * ey
+            ex = pending[row, slot, j, 1, 0] - positions[r, 0]
+            ey = pending[row, slot, j, 1, 1] - positions[r, 1]
+            acc1 += ex * ex + ey * ey
+        sse[j, 0] += acc0
+        sse[j, 1] += acc1
+        count[j] += valid
+    slot = step % R
+    hist = pos_hist.shape[1]
+    for q in range(r_idx.shape[0]):
+        r = r_idx[q]
+        row = rows[r]
+        prev = (age[r] - 1) % hist
+        px, py = positions[r, 0], positions[r, 1]
+        vx, vy = px - pos_hist[row, prev, 0], py - pos_hist[row, prev, 1]  # last difference, per step
+        for j in range(J):
+            h = h_steps[j]
+            pending[row, slot, j, 0, 0], pending[row, slot, j, 0, 1] = out[r, h - 1, 0], out[r, h - 1, 1]
+            pending[row, slot, j, 1, 0], pending[row, slot, j, 1, 1] = px + h * vx, py + h * vy
+        issued[row, slot] = step

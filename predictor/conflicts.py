@@ -15,6 +15,10 @@ where an exact separating-axis test decides; it is the reference, in NumPy array
 live case) with a compiled loop that places them as it goes, stops at a pair's first hit and skips
 ahead while two vehicles are far apart (tested equal to the reference; 20 look-aheads against 100
 vehicles in tens of microseconds, where the reference's ~60 array calls cost over a millisecond).
+`lookahead_conflicts` is the live step's whole question (look-aheads of vehicles that are among
+the others: their headings, bodies and self-exclusion from the others' rows) in one compiled pass
+that skips more and orders its hits as it goes, equal bit for bit to `path_headings` +
+`first_conflicts_with_cv` (both backends).
 """
 
 from __future__ import annotations
@@ -355,4 +359,309 @@ def _first_conflicts_cv_loop(a_paths, a_head, half_a, b_pos, b_vel, b_head, half
     # Row-major (a, b) order, as first_conflicts reports them.
     order = np.argsort(out[:rows, 0] * m + out[:rows, 1])
     out[:rows] = out[:rows][order]
+    return rows
+
+
+# ---- the live case: look-aheads of vehicles that are themselves among the others -------------------
+
+
+def lookahead_conflicts(
+    paths: np.ndarray,
+    use: np.ndarray,
+    own: np.ndarray,
+    b_positions: np.ndarray,
+    b_velocities: np.ndarray,
+    b_headings: np.ndarray,
+    b_dims: np.ndarray,
+    times: np.ndarray,
+    margin: float = 1.0,
+    min_step: float = 0.05,
+    backend: str = "numba",
+) -> Conflicts:
+    """Look-aheads of vehicles of b against every other vehicle of b at constant velocity.
+
+    `paths` (n, K, 2) are predicted positions at `times` (K,); `own` (n,) the row in b of each
+    path's vehicle (-1: not among b) and `use` (n,) bool which paths to test (rows with own < 0
+    are left out). A path's heading follows it from its vehicle's current position and heading
+    (`path_headings`), its body is its vehicle's, and no vehicle is tested against itself. `a` of
+    the result is the row of `paths`. The same answers as `path_headings` + `first_conflicts_with_cv`
+    on the selected rows (backend "numpy" runs exactly that with the NumPy reference; "numba" one
+    compiled pass, equal bit for bit: tests/test_predictor_conflicts.py).
+    """
+    paths = np.asarray(paths, dtype=np.float64)
+    use = np.asarray(use, dtype=bool)
+    own = np.asarray(own, dtype=np.int64)
+    b_positions = np.asarray(b_positions, dtype=np.float64)
+    b_velocities = np.asarray(b_velocities, dtype=np.float64)
+    b_headings = np.asarray(b_headings, dtype=np.float64)
+    b_dims = np.asarray(b_dims, dtype=np.float64)
+    times = np.asarray(times, dtype=np.float64)
+    n, m = len(paths), len(b_positions)
+    if paths.ndim != 3 or paths.shape[2] != 2 or use.shape != (n,) or own.shape != (n,):
+        raise PredictorError(
+            f"lookahead_conflicts: paths {paths.shape}, use {use.shape}, own {own.shape}: "
+            f"expected (n, K, 2), (n,), (n,)"
+        )
+    if own.size and backend == "numpy" and own.max() >= m:
+        raise PredictorError(f"lookahead_conflicts: own names row {own.max()} of {m} vehicles")
+    if backend == "numpy":
+        sel = np.flatnonzero(use & (own >= 0))
+        if sel.size == 0:
+            return _none()
+        rows = own[sel]
+        p = paths[sel]
+        heads = path_headings(p, b_positions[rows], b_headings[rows], min_step)
+        found = first_conflicts_with_cv(
+            p,
+            heads,
+            b_dims[rows],
+            b_positions,
+            b_velocities,
+            b_headings,
+            b_dims,
+            times,
+            margin,
+            exclude=rows[:, None] == np.arange(m)[None, :],
+            backend="numpy",
+        )
+        return Conflicts(sel[found.a], found.b, found.time, found.point)
+    if backend != "numba":
+        raise PredictorError(f"lookahead_conflicts: backend = {backend!r}, expected 'numba' or 'numpy'")
+    K = times.shape[0]
+    if paths.shape[1] != K:
+        raise PredictorError(f"lookahead_conflicts: paths have {paths.shape[1]} points for {K} times")
+    if b_positions.shape != (m, 2) or b_velocities.shape != (m, 2) or b_headings.shape != (m,):
+        raise PredictorError(
+            f"lookahead_conflicts: b_positions {b_positions.shape}, b_velocities {b_velocities.shape}, "
+            f"b_headings {b_headings.shape}: expected ({m}, 2), ({m}, 2), ({m},)"
+        )
+    if b_dims.shape != (m, 2):
+        raise PredictorError(f"lookahead_conflicts: b_dims has shape {b_dims.shape}, expected ({m}, 2)")
+    if not (np.isfinite(margin) and margin >= 0):
+        raise PredictorError(f"lookahead_conflicts: margin = {margin!r}, expected a finite value >= 0")
+    prepare, search = _compiled_live()
+    sel = np.empty(n, np.int64)
+    step = np.empty((2, n, K))
+    n_a = prepare(paths, use, own, b_positions, b_velocities, b_headings, b_dims, sel, step)
+    if n_a == -3:
+        raise PredictorError(f"lookahead_conflicts: own names a row beyond the {m} vehicles")
+    if n_a < 0:
+        what = "b positions, velocities or headings" if n_a == -2 else "a paths or dims"
+        raise PredictorError(f"lookahead_conflicts: {what} hold a non-finite value")
+    if n_a == 0 or m == 0 or K == 0:
+        return _none()
+    sel, step = sel[:n_a], step[:, :n_a]
+    # path_headings' arctan2, by NumPy (its SIMD arctan2 differs from libm's in the last bits; it is
+    # elementwise, so contiguous planes give what path_headings' strided views give, at half the cost).
+    heading = np.arctan2(step[1], step[0])
+    out_i = np.empty((n_a * m, 3), np.int64)
+    out_f = np.empty((n_a * m, 3))
+    count = search(
+        paths,
+        sel,
+        own,
+        step,
+        heading,
+        b_positions,
+        b_velocities,
+        b_headings,
+        b_dims,
+        times,
+        float(margin),
+        float(min_step),
+        out_i,
+        out_f,
+    )
+    return Conflicts(
+        out_i[:count, 0].copy(), out_i[:count, 1].copy(), out_f[:count, 0].copy(), out_f[:count, 1:].copy()
+    )
+
+
+@functools.cache
+def _compiled_live() -> tuple[Callable, Callable]:
+    """`_live_prepare` and `_live_search` compiled by numba (cached on disk)."""
+    numba_cache_dir()
+    import numba
+
+    jit = numba.njit(nogil=True, cache=True)
+    return jit(_live_prepare), jit(_live_search)
+
+
+def _live_prepare(paths, use, own, b_pos, b_vel, b_head, b_dims, sel, step):  # noqa: ANN001, ANN202
+    """The selected rows (sel) and their steps from the vehicle's position (path_headings' np.diff),
+    x and y steps in two planes of `step` (2, n, K); their number, or -1 / -2 if the a or b inputs
+    hold a non-finite value, -3 if `own` names a row beyond b."""
+    m = b_pos.shape[0]
+    for i in range(own.shape[0]):
+        if own[i] >= m:
+            return -3
+    for j in range(m):
+        if not (
+            math.isfinite(b_pos[j, 0])
+            and math.isfinite(b_pos[j, 1])
+            and math.isfinite(b_vel[j, 0])
+            and math.isfinite(b_vel[j, 1])
+            and math.isfinite(b_head[j])
+        ):
+            return -2
+    n_a = 0
+    K = paths.shape[1]
+    for i in range(paths.shape[0]):
+        j = own[i]
+        if not use[i] or j < 0:
+            continue
+        if not (math.isfinite(b_dims[j, 0]) and math.isfinite(b_dims[j, 1])):
+            return -1
+        px, py = b_pos[j, 0], b_pos[j, 1]
+        for k in range(K):
+            x, y = paths[i, k, 0], paths[i, k, 1]
+            if not (math.isfinite(x) and math.isfinite(y)):
+                return -1
+            step[0, n_a, k] = x - px
+            step[1, n_a, k] = y - py
+            px, py = x, y
+        sel[n_a] = i
+        n_a += 1
+    return n_a
+
+
+def _live_search(
+    paths, sel, own, step, heading, b_pos, b_vel, b_head, b_dims, times, margin, min_step, out_i, out_f
+):  # noqa: ANN001, ANN202
+    """`_first_conflicts_cv_loop` for the live case, path by path (so hits come out in (a, b)
+    order, no sort), with shortcuts that skip only times where that loop finds no conflict:
+    - while two bodies are far apart, skip ahead by the distance over a bound on how fast it can
+      shrink per step: |v_b - w| dt + dev, w the path's mean velocity and dev its largest step
+      away from moving at w (the loop's |v_b| dt + the path's largest step counted two cars
+      driving side by side as closing at twice their speed);
+    - a pair separated along one of b's axes needs no trigonometry of a: along b's axes a's reach
+      is at most h_len + h_wid min(1, |d|) (length axis; lateral: the two swapped), d the heading
+      difference, so a separation beyond that (and 1e-9 m) is one the exact test also finds; and
+      while it exceeds the same bound with the pair's largest |d| along the path, it cannot close
+      faster than the distance does, so the times it surely lasts are skipped too;
+    - cos and sin of a path's heading at a time are computed once, for every b tested there.
+    Every skip is a lower bound by a margin (0.999 of it, at least 1e-4 m of closing per step),
+    far beyond rounding. Writes rows (a, b, k) to out_i and (time, x, y) to out_f; returns their
+    number."""
+    n_a, K = sel.shape[0], times.shape[0]
+    m = b_pos.shape[0]
+    # Half sizes (length lengthened by the margin), reaches, whole-path boxes, trig and the reach
+    # along their own axes (as the exact test computes it) of every vehicle.
+    half = np.empty((m, 2))
+    reach = np.empty(m)
+    box_b = np.empty((m, 4))
+    cs_b = np.empty((m, 2))
+    r_own = np.empty((m, 2))
+    for j in range(m):
+        hb0 = b_dims[j, 0] / 2 + margin / 2
+        hb1 = b_dims[j, 1] / 2 + 0.0
+        half[j, 0], half[j, 1] = hb0, hb1
+        reach[j] = math.hypot(hb0, hb1)
+        x0, y0 = b_pos[j, 0] + b_vel[j, 0] * times[0], b_pos[j, 1] + b_vel[j, 1] * times[0]
+        x1, y1 = b_pos[j, 0] + b_vel[j, 0] * times[K - 1], b_pos[j, 1] + b_vel[j, 1] * times[K - 1]
+        box_b[j, 0], box_b[j, 2] = min(x0, x1) - reach[j], max(x0, x1) + reach[j]
+        box_b[j, 1], box_b[j, 3] = min(y0, y1) - reach[j], max(y0, y1) + reach[j]
+        cb, sb = math.cos(b_head[j]), math.sin(b_head[j])
+        cs_b[j, 0], cs_b[j, 1] = cb, sb
+        r_own[j, 0] = hb0 * abs(cb * cb + sb * sb) + hb1 * abs(-sb * cb + cb * sb)
+        r_own[j, 1] = hb0 * abs(cb * -sb + sb * cb) + hb1 * abs(-sb * -sb + cb * cb)
+    dts = np.zeros(K)
+    dt_max = 0.0
+    for k in range(1, K):
+        dts[k] = times[k] - times[k - 1]
+        dt_max = max(dt_max, dts[k])
+    span = times[K - 1] - times[0]
+    # Squared step lengths surely above / below min_step (hypot is within an ulp of the root).
+    still_hi = (min_step * (1 + 1e-9)) ** 2
+    still_lo = (min_step * (1 - 1e-9)) ** 2
+    trig = np.empty((K, 2))
+    known = np.zeros(K, np.bool_)
+    rows = 0
+    for q in range(n_a):
+        i = sel[q]
+        me = own[i]
+        ha0, ha1 = half[me, 0], half[me, 1]
+        reach_a = reach[me]
+        wx, wy = 0.0, 0.0  # the path's mean velocity
+        if K > 1 and span > 0:
+            wx = (paths[i, K - 1, 0] - paths[i, 0, 0]) / span
+            wy = (paths[i, K - 1, 1] - paths[i, 0, 1]) / span
+        # One pass: path_headings' hold where the vehicle barely moves, the path's box, the range
+        # of its headings and its largest step away from moving at w.
+        held = b_head[me]
+        lo_x, lo_y, hi_x, hi_y = math.inf, math.inf, -math.inf, -math.inf
+        h_lo, h_hi, dev2 = math.inf, -math.inf, 0.0
+        for k in range(K):
+            sx, sy = step[0, q, k], step[1, q, k]
+            s2 = sx * sx + sy * sy
+            if s2 >= still_hi:
+                still = False
+            elif s2 <= still_lo:
+                still = True
+            else:
+                still = math.hypot(sx, sy) < min_step  # NumPy's and numba's hypot are libm's
+            if still:
+                heading[q, k] = held
+            else:
+                held = heading[q, k]
+            h_lo, h_hi = min(h_lo, held), max(h_hi, held)
+            x, y = paths[i, k, 0], paths[i, k, 1]
+            lo_x, hi_x, lo_y, hi_y = min(lo_x, x), max(hi_x, x), min(lo_y, y), max(hi_y, y)
+            if k > 0:
+                ex, ey = sx - wx * dts[k], sy - wy * dts[k]
+                dev2 = max(dev2, ex * ex + ey * ey)
+        dev = math.sqrt(dev2)
+        lo_x, lo_y, hi_x, hi_y = lo_x - reach_a, lo_y - reach_a, hi_x + reach_a, hi_y + reach_a
+        known[:] = False
+        for j in range(m):
+            if j == me:
+                continue
+            if not (
+                box_b[j, 0] <= hi_x and lo_x <= box_b[j, 2] and box_b[j, 1] <= hi_y and lo_y <= box_b[j, 3]
+            ):
+                continue
+            near = reach_a + reach[j]
+            rx, ry = b_vel[j, 0] - wx, b_vel[j, 1] - wy
+            closing = (math.sqrt(rx * rx + ry * ry) * dt_max + dev) * (1 + 1e-9) + 1e-4
+            hb0, hb1 = half[j, 0], half[j, 1]
+            cb, sb = cs_b[j, 0], cs_b[j, 1]
+            rb_len, rb_wid = r_own[j, 0], r_own[j, 1]
+            # The pair's largest heading difference along the path, and the bounds it gives.
+            d_max = min(max(abs(h_hi - b_head[j]), abs(h_lo - b_head[j])), 1.0)
+            far_len = ha0 + ha1 * d_max + 1e-9 + rb_len
+            far_wid = ha0 * d_max + ha1 + 1e-9 + rb_wid
+            k = 0
+            while k < K:
+                dx = b_pos[j, 0] + b_vel[j, 0] * times[k] - paths[i, k, 0]
+                dy = b_pos[j, 1] + b_vel[j, 1] * times[k] - paths[i, k, 1]
+                dist2 = dx * dx + dy * dy
+                if dist2 > near * near:
+                    k += max(int(0.999 * (math.sqrt(dist2) - near) / closing), 1)
+                    continue
+                d = min(abs(heading[q, k] - b_head[j]), 1.0)
+                p_len, p_wid = abs(dx * cb + dy * sb), abs(dx * -sb + dy * cb)
+                if p_len > ha0 + ha1 * d + 1e-9 + rb_len or p_wid > ha0 * d + ha1 + 1e-9 + rb_wid:
+                    gap = max(p_len - far_len, p_wid - far_wid)
+                    k += max(int(0.999 * gap / closing), 1) if gap > 0 else 1
+                    continue
+                if not known[k]:
+                    trig[k, 0], trig[k, 1] = math.cos(heading[q, k]), math.sin(heading[q, k])
+                    known[k] = True
+                ca, sa = trig[k, 0], trig[k, 1]
+                hit = True
+                for ux, uy in ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb)):
+                    r_a = ha0 * abs(ca * ux + sa * uy) + ha1 * abs(-sa * ux + ca * uy)
+                    r_b = hb0 * abs(cb * ux + sb * uy) + hb1 * abs(-sb * ux + cb * uy)
+                    if abs(dx * ux + dy * uy) > r_a + r_b:
+                        hit = False
+                        break
+                if hit:
+                    t = times[k]
+                    out_i[rows, 0], out_i[rows, 1], out_i[rows, 2] = i, j, k
+                    out_f[rows, 0] = t
+                    out_f[rows, 1] = (paths[i, k, 0] + (b_pos[j, 0] + b_vel[j, 0] * t)) / 2
+                    out_f[rows, 2] = (paths[i, k, 1] + (b_pos[j, 1] + b_vel[j, 1] * t)) / 2
+                    rows += 1
+                    break
+                k += 1
     return rows

@@ -12,10 +12,13 @@ lane - 1 the lane to the left (highway-env's lane index and NGSIM's Lane_ID both
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import functools
+import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.errors import PredictorError
 
 LEADER_RANGE = 100.0  # m: an own-lane vehicle further ahead than this is no leader
@@ -55,17 +58,32 @@ def frame_context(
     vx: np.ndarray,
     rows: np.ndarray | None = None,
     names: Sequence[str] = CONTEXT_NAMES,
+    backend: str = "numpy",
 ) -> np.ndarray:
     """Context (len(rows), C) of vehicles `rows` (default all) among every vehicle of one frame.
 
     x (n,) positions along the road [m], lane (n,) lane ids, vx (n,) speeds along the road [m/s].
-    Vectorised over vehicles (an n_rows x n pairwise pass; n is a frame's vehicle count).
+    Vectorised over vehicles (an n_rows x n pairwise pass; n is a frame's vehicle count). backend
+    "numpy" (the reference) or "numba": one compiled loop with the same arithmetic, bit for bit
+    (tests/test_predictor_context.py), about a tenth of the cost on one live frame.
     """
     names = check_names(names)
     x = np.asarray(x, dtype=np.float64)
     lane = np.asarray(lane, dtype=np.int64)
     vx = np.asarray(vx, dtype=np.float64)
     rows = np.arange(len(x)) if rows is None else np.asarray(rows, dtype=np.int64)
+    if backend == "numba":
+        if lane.shape != x.shape or vx.shape != x.shape or x.ndim != 1 or rows.ndim != 1:
+            raise PredictorError(
+                f"frame_context: x {x.shape}, lane {lane.shape}, vx {vx.shape}, rows {rows.shape}: "
+                f"expected (n,) each"
+            )
+        out = np.zeros((len(rows), len(names)))
+        if not _compiled_context()(x, lane, vx, rows, _columns(names), out):
+            raise PredictorError(f"frame_context: rows out of range for {len(x)} vehicles")
+        return out
+    if backend != "numpy":
+        raise PredictorError(f"frame_context: backend = {backend!r}, expected 'numpy' or 'numba'")
     gap = x[None, :] - x[rows, None]  # (r, n) how far ahead each other vehicle is
     dv = vx[None, :] - vx[rows, None]
     dlane = lane[None, :] - lane[rows, None]
@@ -99,6 +117,133 @@ def frame_context(
             total = (dv * mask).sum(axis=1)
             out[:, cols[name]] = np.where(count > 0, total / np.maximum(count, 1), 0.0)
     return out
+
+
+@functools.cache
+def _compiled_context() -> Callable:
+    """`_context_kernel` compiled by numba (cached on disk in the user cache directory)."""
+    numba_cache_dir()
+    import numba
+
+    return numba.njit(nogil=True, cache=True)(_context_kernel)
+
+
+@functools.lru_cache(maxsize=64)
+def _columns(names: tuple[str, ...]) -> np.ndarray:
+    """Output column of each CONTEXT_NAMES entry in `names` (-1: not wanted), for the kernel."""
+    cols = np.array([names.index(n) if n in names else -1 for n in CONTEXT_NAMES], dtype=np.int64)
+    cols.setflags(write=False)
+    return cols
+
+
+_PW_BLOCK = 128  # NumPy's pairwise-summation block (PW_BLOCKSIZE in its loops_utils.h)
+
+
+def _context_kernel(x, lane, vx, rows, cols, out):  # noqa: ANN001, ANN202
+    """The arithmetic of `frame_context` as loops; cols: output column of each CONTEXT_NAMES entry
+    (-1: not wanted). The means sum a row's dv * mask in the order NumPy's add-reduce does (below),
+    so they equal the reference bit for bit. False if a row is out of range (negative rows count
+    from the end, as NumPy's indices do)."""
+    n = x.shape[0]
+    for r in range(rows.shape[0]):
+        if rows[r] < -n or rows[r] >= n:
+            return False
+    c_lead_dv, c_inv_gap, c_closing = cols[0], cols[1], cols[2]
+    want_lead = c_lead_dv >= 0 or c_inv_gap >= 0 or c_closing >= 0
+    prod = np.empty(n)  # dv * mask over one row: the array NumPy sums
+    # NumPy's pairwise summation, its recursion walked in post-order: tasks (start, length,
+    # combine?) and a stack of partial sums (64 levels: any length that fits in memory).
+    t_start = np.empty(64, np.int64)
+    t_len = np.empty(64, np.int64)
+    t_comb = np.zeros(64, np.bool_)
+    vals = np.empty(64)
+    for r in range(rows.shape[0]):
+        me = rows[r] if rows[r] >= 0 else rows[r] + n
+        x0, v0, l0 = x[me], vx[me], lane[me]
+        if want_lead:
+            best, best_j = math.inf, 0
+            for j in range(n):
+                gap = x[j] - x0
+                if gap > 0.0 and lane[j] == l0 and gap <= LEADER_RANGE and gap < best:
+                    best, best_j = gap, j  # strictly smaller: argmin's first minimum
+            if best < math.inf:
+                lead_dv = vx[best_j] - v0
+                inv_gap = 1.0 / max(best, MIN_GAP)
+            else:
+                lead_dv, inv_gap = 0.0, 0.0
+            if c_lead_dv >= 0:
+                out[r, c_lead_dv] = lead_dv
+            if c_inv_gap >= 0:
+                out[r, c_inv_gap] = inv_gap
+            if c_closing >= 0:
+                out[r, c_closing] = lead_dv * inv_gap
+        for which in range(3):
+            c = cols[3 + which]
+            if c < 0:
+                continue
+            count = 0
+            for j in range(n):
+                gap = x[j] - x0
+                dl = lane[j] - l0
+                if which == 0:
+                    ok = abs(dl) <= 1
+                elif which == 1:
+                    ok = dl == -1
+                else:
+                    ok = dl == 1
+                m = 1.0 if gap > 0.0 and gap <= AHEAD_RANGE and ok else 0.0
+                count += int(m)
+                prod[j] = (vx[j] - v0) * m
+            if count == 0:
+                out[r, c] = 0.0
+                continue
+            nt, nv = 1, 0
+            t_start[0], t_len[0], t_comb[0] = 0, n, False
+            while nt:
+                nt -= 1
+                s, m_len, comb = t_start[nt], t_len[nt], t_comb[nt]
+                if comb:
+                    nv -= 1
+                    vals[nv - 1] = vals[nv - 1] + vals[nv]
+                elif m_len < 8:
+                    res = 0.0
+                    for i in range(s, s + m_len):
+                        res += prod[i]
+                    vals[nv] = res
+                    nv += 1
+                elif m_len <= _PW_BLOCK:
+                    r0, r1, r2, r3 = prod[s], prod[s + 1], prod[s + 2], prod[s + 3]
+                    r4, r5, r6, r7 = prod[s + 4], prod[s + 5], prod[s + 6], prod[s + 7]
+                    i = s + 8
+                    stop = s + m_len - (m_len % 8)
+                    while i < stop:
+                        r0 += prod[i]
+                        r1 += prod[i + 1]
+                        r2 += prod[i + 2]
+                        r3 += prod[i + 3]
+                        r4 += prod[i + 4]
+                        r5 += prod[i + 5]
+                        r6 += prod[i + 6]
+                        r7 += prod[i + 7]
+                        i += 8
+                    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+                    while i < s + m_len:
+                        res += prod[i]
+                        i += 1
+                    vals[nv] = res
+                    nv += 1
+                else:
+                    half = m_len // 2
+                    half -= half % 8
+                    # Combine once both halves are summed; the first half is pushed last, so it
+                    # is summed first and sits below the second on the value stack.
+                    t_start[nt], t_len[nt], t_comb[nt] = s, m_len, True
+                    t_start[nt + 1], t_len[nt + 1], t_comb[nt + 1] = s + half, m_len - half, False
+                    t_start[nt + 2], t_len[nt + 2], t_comb[nt + 2] = s, half, False
+                    nt += 3
+            # The reduction starts from add's identity 0.0 (which turns a sum of -0.0 into 0.0).
+            out[r, c] = (0.0 + vals[0]) / count
+    return True
 
 
 def frames_context(

@@ -116,3 +116,23 @@ def test_conflict_marks_are_drawn_in_orange() -> None:
     )
     np.testing.assert_array_equal(xy, [[3.0, 4.0]])  # one ring per warned rogue
     assert len(points) == 2
+
+
+def test_compiled_warnings_equal_the_numpy_reference_at_every_step() -> None:
+    """The live search (one compiled pass) == the NumPy reference on the same bodies and look-aheads,
+    to the bit, step after step of the default scenario."""
+    env = envs.RogueHighwayEnv(config=SMALL)
+    env.reset(seed=2)
+    warned = 0
+    for _ in range(160):
+        env.step(None)
+        p = env.online_predictor.current
+        ref = conflict_warnings(
+            road_bodies(env), p.ids, p.ready, p.positions, p.offsets, 1.0, backend="numpy"
+        )
+        for key in ("rogue_ids", "other_ids", "time_to_conflict", "where"):
+            a, b = env.conflicts[key], ref[key]
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), key
+        warned += len(ref["rogue_ids"])
+    assert warned > 0
+    env.close()

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from roguesim import envs
+from roguesim.envs import online
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.online import OnlinePredictor, prediction_settings, rollout_positions
 from roguesim.predictor import MNNParams, load_weights, mnn_forecast, mnn_step, save_weights
@@ -398,3 +399,94 @@ def test_road_kinematics_equal_the_traffic_snapshot() -> None:
     np.testing.assert_array_equal(lane, snap.lane)
     np.testing.assert_array_equal(rogue, snap.is_rogue)
     env.close()
+
+
+def _same_bits(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal shape, dtype and bytes (so -0.0 and 0.0 differ, and NaN equals itself)."""
+    a, b = np.asarray(a), np.asarray(b)
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def _traffic(obs_dt: float, steps: int) -> tuple[dict[int, np.ndarray], np.ndarray]:
+    """Six vehicles that appear, leave and come back under new ids, and a context per step."""
+    paths = {}
+    for vid in range(6):
+        p = curved_path(steps, obs_dt, x0=60.0 * vid, y0=4.0 * (vid % 3), speed=20.0 + 2 * vid)
+        p[: 7 * vid] = np.nan  # appear one after another
+        if vid == 2:
+            p[steps // 2 :] = np.nan  # leaves, and a new id takes over further on
+            q = curved_path(steps, obs_dt, x0=-50.0, speed=33.0)
+            q[: steps // 2 + 5] = np.nan
+            paths[20] = q
+        if vid == 4:
+            p[40:44] = p[43]  # stands still for a few steps
+        paths[vid] = p
+    t = np.arange(steps) * obs_dt
+    context = np.stack([np.sin(t), 0.02 + 0.01 * np.cos(2 * t), 0.1 * np.sin(3 * t), np.cos(t)], axis=1)
+    return paths, context
+
+
+@pytest.mark.parametrize("kind", ["horizon", "paper"])
+@pytest.mark.parametrize("obs_dt, weights_dt", [(0.05, 0.05), (0.05, 0.1), (0.1, 0.05)])
+def test_compiled_step_equals_the_numpy_reference_bit_for_bit(
+    kind: str, obs_dt: float, weights_dt: float, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """backend "numba" (compiled passes around the network's NumPy calls) == "numpy" (the reference
+    step): every look-ahead, readiness flag, running state and accuracy figure, to the bit. For the
+    paper network both roll out with the compiled kernel (its own tolerance is tested above)."""
+    if kind == "horizon":
+        params = horizon_params(weights_dt).replace(
+            inputs=("dx", "dy", "lead_dv", "lead_inv_gap", "lead_closing", "ahead_dv"),
+            W_i=np.random.default_rng(1).normal(0, 0.4, (6, 5)),
+            F_i=np.random.default_rng(2).normal(0, 0.4, (6, 5)),
+            alpha_i=np.random.default_rng(3).uniform(0.05, 0.6, 6),
+            norm_scale=(1.5, 0.2, 2.0, 0.05, 0.1, 2.0),
+        )
+    else:
+        params = memory_params(weights_dt)
+    steps = round(12.0 / obs_dt)
+    paths, context = _traffic(obs_dt, steps)
+    fast = OnlinePredictor(params, obs_dt, backend="numba")
+    ref = OnlinePredictor(params, obs_dt, backend="numpy")
+    if kind == "paper":
+        monkeypatch.setattr(
+            online, "rollout_positions", lambda p, s, o, n, backend: rollout_positions(p, s, o, n)
+        )
+    C = len(params.context_inputs)
+    for i in range(steps):
+        ids = [vid for vid, p in paths.items() if not np.isnan(p[i, 0])]
+        pos = np.array([paths[vid][i] for vid in ids]).reshape(len(ids), 2)
+        ctx = (context[i, :C] * (1 + np.arange(len(ids)))[:, None]) if C else None
+        a = fast.observe(np.array(ids, dtype=np.int64), pos, i * obs_dt, ctx)
+        b = ref.observe(np.array(ids, dtype=np.int64), pos, i * obs_dt, ctx)
+        for field in ("ids", "ready", "observed", "positions", "offsets"):
+            assert _same_bits(getattr(a, field), getattr(b, field)), (i, field)
+        assert fast.accuracy() == ref.accuracy()
+    assert fast.current.ready.all() and fast.accuracy()["count"][-1] > 0
+    for name in ("_state", "_pos_hist", "_age", "_issued", "_pending", "_sse", "_count"):
+        assert _same_bits(getattr(fast, name), getattr(ref, name)), name
+
+
+def test_env_predictions_and_warnings_equal_across_backends() -> None:
+    """The default scenario stepped with prediction.backend "numba" and "numpy": the same infos."""
+    infos = []
+    for backend in ("numba", "numpy"):
+        env = envs.RogueHighwayEnv(
+            config={
+                "ego_autopilot": True,
+                "terminate_on_ego_crash": False,
+                "prediction": {"backend": backend},
+            }
+        )
+        env.reset(seed=11)
+        steps = []
+        for _ in range(130):
+            _, _, _, _, info = env.step(None)
+            steps.append((info["predictions"], info["prediction_accuracy"], info["conflicts"]))
+        infos.append(steps)
+        env.close()
+    for (p, acc, conf), (q, acc_ref, conf_ref) in zip(*infos):
+        for key in ("ids", "ready", "observed", "positions", "offsets"):
+            assert _same_bits(p[key], q[key]), key
+        assert acc == acc_ref and conf == conf_ref
+    assert infos[0][-1][0]["ready"].all()

@@ -7,10 +7,12 @@ import pytest
 
 from roguesim.predictor.conflict_scoring import following_conflicts, score_warnings
 from roguesim.predictor.conflicts import (
+    Conflicts,
     boxes_overlap,
     constant_velocity_paths,
     first_conflicts,
     first_conflicts_with_cv,
+    lookahead_conflicts,
     path_headings,
 )
 from roguesim.predictor.errors import PredictorError
@@ -144,3 +146,80 @@ def test_compiled_loop_agrees_with_the_reference_on_busy_random_scenes(seed: int
     np.testing.assert_array_equal(cv.b, ref.b)
     np.testing.assert_array_equal(cv.time, ref.time)
     np.testing.assert_allclose(cv.point, ref.point)
+
+
+def _live_scene(rng: np.random.Generator, m: int, n: int, K: int) -> tuple:
+    """A random scene for lookahead_conflicts: lanes, speeds, turned and standing vehicles, look-aheads
+    that wander off constant velocity or stand still, rows not on the road (own -1) or not used."""
+    times = np.arange(1, K + 1) * 0.05
+    pos = np.stack([rng.uniform(0, 300, m), rng.integers(0, 4, m) * 4.0 + rng.normal(0, 0.5, m)], axis=1)
+    speed = rng.uniform(-2, 35, m) * (rng.random(m) > 0.15)
+    heads = rng.normal(0, 0.1, m) + rng.choice([0.0, 0.0, 0.0, np.pi / 2, np.pi], m)
+    vel = np.stack([speed * np.cos(heads), speed * np.sin(heads)], axis=1)
+    dims = np.stack([rng.uniform(3, 16, m), rng.uniform(1.6, 2.6, m)], axis=1)
+    n = min(n, m)
+    own = rng.choice(m, n, replace=False)
+    own[rng.random(n) < 0.15] = -1
+    use = rng.random(n) < 0.9
+    start = pos[np.maximum(own, 0)]
+    looks = constant_velocity_paths(start, vel[np.maximum(own, 0)], times)
+    looks += np.cumsum(rng.normal(0, 0.4, (n, K, 2)), axis=1) * rng.choice([0.0, 0.1, 1.0], (n, 1, 1))
+    stand = rng.random(n) < 0.2  # barely moving: headings held, steps around min_step
+    looks[stand] = start[stand][:, None] + np.cumsum(
+        rng.choice([0.0, 0.049, 0.05, 0.051], (stand.sum(), K, 1)), 1
+    )
+    return looks, use, own, pos, vel, heads, dims, times
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_lookahead_conflicts_compiled_equals_the_references_bit_for_bit(seed: int) -> None:
+    """The live search == path_headings + first_conflicts_with_cv, NumPy reference and compiled loop
+    alike, to the bit (pairs, times, places), with or without a margin."""
+    rng = np.random.default_rng(seed)
+    hits = 0
+    for _ in range(12):
+        scene = _live_scene(
+            rng, int(rng.integers(2, 120)), int(rng.integers(1, 21)), int(rng.choice([1, 7, 100]))
+        )
+        looks, use, own, pos, vel, heads, dims, times = scene
+        margin = float(rng.choice([0.0, 1.0, 4.0]))
+        fast = lookahead_conflicts(*scene, margin=margin)
+        ref = lookahead_conflicts(*scene, margin=margin, backend="numpy")
+        sel = np.flatnonzero(use & (own >= 0))
+        if sel.size == 0:  # nothing to test (the reference loop refuses empty inputs)
+            assert len(fast) == 0 and len(ref) == 0
+            continue
+        rows = own[sel]
+        loop = first_conflicts_with_cv(
+            looks[sel],
+            path_headings(looks[sel], pos[rows], heads[rows]),
+            dims[rows],
+            pos,
+            vel,
+            heads,
+            dims,
+            times,
+            margin,
+            exclude=rows[:, None] == np.arange(len(pos))[None],
+        )
+        for other in (ref, Conflicts(sel[loop.a], loop.b, loop.time, loop.point)):
+            assert np.array_equal(fast.a, other.a) and np.array_equal(fast.b, other.b)
+            assert (
+                fast.time.tobytes() == other.time.tobytes() and fast.point.tobytes() == other.point.tobytes()
+            )
+        assert not np.any(own[fast.a] == fast.b)
+        hits += len(fast)
+    assert hits > 0
+
+
+def test_lookahead_conflicts_refuses_bad_inputs() -> None:
+    looks, use, own, pos, vel, heads, dims, times = _live_scene(np.random.default_rng(0), 10, 3, 5)
+    bad = pos.copy()
+    bad[4, 0] = np.inf
+    with pytest.raises(PredictorError, match="non-finite"):
+        lookahead_conflicts(looks, use, own, bad, vel, heads, dims, times)
+    with pytest.raises(PredictorError, match="beyond"):
+        lookahead_conflicts(looks, use, np.array([0, 1, 10]), pos, vel, heads, dims, times)
+    with pytest.raises(PredictorError, match="points for"):
+        lookahead_conflicts(looks, use, own, pos, vel, heads, dims, times[:4])
+    assert len(lookahead_conflicts(looks, np.zeros(3, bool), own, pos, vel, heads, dims, times)) == 0

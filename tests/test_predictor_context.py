@@ -44,3 +44,28 @@ def test_track_speeds_and_unknown_names():
     np.testing.assert_allclose(v, [4.0, 4.0, 6.0, 2.0, 2.0])
     with pytest.raises(PredictorError, match="unknown context input 'gap'"):
         frame_context([0.0], [0], [1.0], names=("gap",))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_context_equals_numpy_bit_for_bit(seed: int) -> None:
+    """backend "numba" == the NumPy reference to the bit: frames on both sides of NumPy's 8-wide and
+    128-long summation blocks, ties in position and speed, any subset and order of the inputs."""
+    rng = np.random.default_rng(seed)
+    for n in (1, 2, 7, 8, 9, 16, 101, 127, 128, 129, 200, 257, 300, 1000):
+        x = rng.uniform(0, rng.choice([60.0, 400.0, 3000.0]), n)
+        if n % 2:
+            x = np.round(x)  # equal positions: argmin's first minimum decides the leader
+        lane = rng.integers(0, 4, n)
+        vx = np.round(rng.uniform(10, 35, n), int(rng.integers(0, 3)))
+        rows = rng.choice(n, min(n, 25), replace=False)
+        if n > 2:
+            rows[0] = -1  # a negative row counts from the end, as in NumPy
+        k = int(rng.integers(1, len(CONTEXT_NAMES) + 1))
+        names = tuple(rng.permutation(CONTEXT_NAMES)[:k])
+        ref = frame_context(x, lane, vx, rows, names)
+        fast = frame_context(x, lane, vx, rows, names, backend="numba")
+        assert ref.shape == fast.shape and ref.tobytes() == fast.tobytes(), (n, names)
+    with pytest.raises(PredictorError, match="rows out of range"):
+        frame_context([0.0, 1.0], [0, 0], [1.0, 1.0], rows=[2], backend="numba")
+    with pytest.raises(PredictorError, match="backend"):
+        frame_context([0.0], [0], [1.0], backend="fast")

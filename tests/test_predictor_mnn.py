@@ -180,3 +180,41 @@ def test_compiled_rollout_equals_the_numpy_reference():
     )
     np.testing.assert_allclose(fast, ref, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(state.data, before)
+
+
+@pytest.mark.parametrize("n", [0, 1, 2, 7, 20])
+def test_step_rows_and_horizon_positions_equal_the_numpy_reference_bit_for_bit(n):
+    """predictor.kernels.mnn_step_rows (the step on rows of a state table) and horizon_positions
+    equal their NumPy references to the bit, for the paper and the horizon network."""
+    from roguesim.predictor.kernels import horizon_positions, mnn_step_rows
+
+    rng = np.random.default_rng(n)
+    horizon = MNNParams.initial(
+        5, 3.0, seed=1, init_scale=0.4, inputs=("dx", "dy", "lead_dv"), horizon=(2, 4, 6, 8, 10)
+    ).replace(
+        norm_scale=(1.5, 0.2, 2.0),
+        alpha_i=rng.uniform(0.05, 0.6, 3),
+        alpha_h=rng.uniform(0.05, 0.6, 5),
+        alpha_L=rng.uniform(0.05, 0.6, 10),
+        beta=rng.uniform(0.0, 0.5, 10),
+        out_scale=rng.uniform(0.5, 2.0, 10),
+    )
+    for params in (random_params(seed=5, hidden=5), horizon):
+        table = rng.normal(size=(30, params.state_size))
+        flat = rng.choice(30, n, replace=False)
+        fast, ref = table.copy(), table.copy()
+        for _ in range(4):
+            u = rng.normal(size=(n, params.n_inputs)) * 3
+            mnn_step_rows(params, fast, flat, u)
+            mnn_step_rows(params, ref, flat, u, backend="numpy")
+            assert fast.tobytes() == ref.tobytes()
+        if params.kind == "horizon":
+            u_last, origin = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)) * 100
+            for steps in (10, 7):
+                a = horizon_positions(params, fast, flat, u_last, origin, steps)
+                b = horizon_positions(params, fast, flat, u_last, origin, steps, backend="numpy")
+                assert a.shape == (n, steps + 1, 2) and a.tobytes() == b.tobytes()
+    with pytest.raises(PredictorError, match="out of range"):
+        mnn_step_rows(horizon, np.zeros((3, horizon.state_size)), np.array([3]), np.zeros((1, 3)))
+    with pytest.raises(PredictorError, match="u has shape"):
+        mnn_step_rows(horizon, np.zeros((3, horizon.state_size)), np.array([0]), np.zeros((1, 2)))
