@@ -1,8 +1,8 @@
 """Step time of rogue-highway-v0 with and without online MNN prediction (20 rogue vehicles), side by side.
 
-    python benchmarks/online_bench.py [--steps 600] [--repeats 3] [--weights ngsim]
+    python benchmarks/online_bench.py [--steps 600] [--repeats 3] [--weights ngsim-paper]
 
-One process, same scenario and seed for every variant: the fast road, 80 normal + 20 rogue vehicles
+One process, same scenario and seed for every variant: the array engine, 80 normal + 20 rogue vehicles
 + the ego on autopilot, 20 Hz, Kinematics observation every step. Variants, interleaved and
 repeated (the best run of each is reported, the least disturbed on a shared machine):
 - no prediction;
@@ -106,7 +106,11 @@ def main() -> None:
     )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--weights", default="ngsim", help="packaged name or path (default: ngsim)")
+    # The paper network: its one-step roll-out can be re-declared at 20 Hz (the horizon networks
+    # predict fixed points 0.1 s apart, so declared at 20 Hz they would reach only 2.5 s).
+    parser.add_argument(
+        "--weights", default="ngsim-paper", help="paper-network weights (default: ngsim-paper)"
+    )
     parser.add_argument("--horizon-weights", default=None, help="horizon weights file to time (20 Hz)")
     parser.add_argument("--first-step", action="store_true", help="time the first prediction instead")
     args = parser.parse_args()
@@ -130,7 +134,7 @@ def main() -> None:
             )
     base = best["off"]
     print(
-        f"rogue-highway-v0 (fast road), 80 normal + 20 rogue vehicles + ego, 20 Hz, seed {args.seed}; "
+        f"rogue-highway-v0 (array engine), 80 normal + 20 rogue vehicles + ego, 20 Hz, seed {args.seed}; "
         f"weights {args.weights!r} (dt {params.dt:g} s); best of {args.repeats} x {args.steps} steps"
     )
     print(f"{'variant':<38} {'ms/step':>8} {'vs off':>8} {'added':>8}")
