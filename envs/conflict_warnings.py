@@ -212,13 +212,22 @@ def _compiled_rows_of() -> Callable:
 
 
 def _rows_of_kernel(table_ids, ids, out):  # noqa: ANN001, ANN202
-    """out[i] = last row of table_ids equal to ids[i], or -1 (tens of ids against a hundred rows)."""
+    """out[i] = last row of table_ids equal to ids[i], or -1: a scan for tens of ids against a
+    hundred rows, a binary search in the sorted ids for large tables."""
+    m = table_ids.shape[0]
+    if ids.shape[0] * m <= 4096:
+        for i in range(ids.shape[0]):
+            out[i] = -1
+            for j in range(m - 1, -1, -1):
+                if table_ids[j] == ids[i]:
+                    out[i] = j
+                    break
+        return
+    order = np.argsort(table_ids, kind="mergesort")  # stable: equal ids keep their row order
+    ordered = table_ids[order]
     for i in range(ids.shape[0]):
-        out[i] = -1
-        for j in range(table_ids.shape[0] - 1, -1, -1):
-            if table_ids[j] == ids[i]:
-                out[i] = j
-                break
+        k = np.searchsorted(ordered, ids[i], side="right") - 1  # the last of the equal ids
+        out[i] = order[k] if k >= 0 and ordered[k] == ids[i] else -1
 
 
 def as_records(warnings: dict) -> list[dict]:

@@ -576,6 +576,15 @@ def _live_search(
     still_lo = (min_step * (1 - 1e-9)) ** 2
     trig = np.empty((K, 2))
     known = np.zeros(K, np.bool_)
+    # b sorted by the low x of its box: a path's candidates are one run of that order (a box
+    # reaching the path's box starts at most the widest box's width, plus a metre, below it), so a
+    # path meets the few vehicles near it, not all m; they are tested in row order, as before.
+    by_lo = np.argsort(box_b[:, 0])
+    lo_sorted = box_b[by_lo, 0]
+    widest = 0.0
+    for j in range(m):
+        widest = max(widest, box_b[j, 2] - box_b[j, 0])
+    cand = np.empty(m, np.int64)
     rows = 0
     for q in range(n_a):
         i = sel[q]
@@ -613,7 +622,13 @@ def _live_search(
         dev = math.sqrt(dev2)
         lo_x, lo_y, hi_x, hi_y = lo_x - reach_a, lo_y - reach_a, hi_x + reach_a, hi_y + reach_a
         known[:] = False
-        for j in range(m):
+        first = np.searchsorted(lo_sorted, lo_x - widest - 1.0, side="left")
+        last = np.searchsorted(lo_sorted, hi_x, side="right")
+        n_c = last - first
+        cand[:n_c] = by_lo[first:last]
+        cand[:n_c].sort()
+        for c in range(n_c):
+            j = cand[c]
             if j == me:
                 continue
             if not (

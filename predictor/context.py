@@ -141,31 +141,70 @@ _PW_BLOCK = 128  # NumPy's pairwise-summation block (PW_BLOCKSIZE in its loops_u
 
 def _context_kernel(x, lane, vx, rows, cols, out):  # noqa: ANN001, ANN202
     """The arithmetic of `frame_context` as loops; cols: output column of each CONTEXT_NAMES entry
-    (-1: not wanted). The means sum a row's dv * mask in the order NumPy's add-reduce does (below),
-    so they equal the reference bit for bit. False if a row is out of range (negative rows count
-    from the end, as NumPy's indices do)."""
+    (-1: not wanted). False if a row is out of range (negative rows count from the end, as NumPy's
+    indices do).
+
+    Each row looks only at the vehicles near it: the frame is sorted once by (lane, x, index) and
+    each row binary-searches its own and adjacent lanes (O((n + rows) log n), not rows x n). The
+    means still equal the reference bit for bit: NumPy sums a row's dv * mask over all n vehicles
+    pairwise (blocks of 8 accumulators, halves above 128); the masked-out terms are zeros, and
+    adding a zero changes no sum, so the same tree over the vehicles in range alone gives the same
+    double (a zero total is +0.0 either way, after adding the reduction's identity 0.0)."""
     n = x.shape[0]
     for r in range(rows.shape[0]):
         if rows[r] < -n or rows[r] >= n:
             return False
     c_lead_dv, c_inv_gap, c_closing = cols[0], cols[1], cols[2]
     want_lead = c_lead_dv >= 0 or c_inv_gap >= 0 or c_closing >= 0
-    prod = np.empty(n)  # dv * mask over one row: the array NumPy sums
-    # NumPy's pairwise summation, its recursion walked in post-order: tasks (start, length,
+    # Sorted by lane, then x, then index (both sorts stable): lane segments of increasing x.
+    by_x = np.argsort(x, kind="mergesort")
+    perm = by_x[np.argsort(lane[by_x], kind="mergesort")]
+    xs = x[perm]
+    seg_lane, seg_lo, seg_hi = np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n, np.int64)
+    n_seg = 0
+    for k in range(n):
+        if n_seg == 0 or lane[perm[k]] != seg_lane[n_seg - 1]:
+            seg_lane[n_seg], seg_lo[n_seg] = lane[perm[k]], k
+            n_seg += 1
+        seg_hi[n_seg - 1] = k + 1
+    # The vehicles in range of one row (original indices, sorted) and their dv.
+    js = np.empty(n, np.int64)
+    vs = np.empty(n)
+    # Per adjacent lane (l0 - 1, l0, l0 + 1): the first vehicle ahead of the row, and the lane's end.
+    ahead_k = np.empty(3, np.int64)
+    ahead_hi = np.empty(3, np.int64)
+    # The pairwise tree, walked in post-order: tasks (start, length, first item, end item,
     # combine?) and a stack of partial sums (64 levels: any length that fits in memory).
     t_start = np.empty(64, np.int64)
     t_len = np.empty(64, np.int64)
+    t_ia = np.empty(64, np.int64)
+    t_ib = np.empty(64, np.int64)
     t_comb = np.zeros(64, np.bool_)
     vals = np.empty(64)
+    acc = np.empty(8)
     for r in range(rows.shape[0]):
         me = rows[r] if rows[r] >= 0 else rows[r] + n
         x0, v0, l0 = x[me], vx[me], lane[me]
+        for d in range(3):
+            lo = end = 0
+            for g in range(n_seg):
+                if seg_lane[g] == l0 - 1 + d:
+                    lo, end = seg_lo[g], seg_hi[g]
+            hi = end
+            while lo < hi:  # the first x above x0
+                mid = (lo + hi) // 2
+                if xs[mid] <= x0:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            ahead_k[d], ahead_hi[d] = lo, end
         if want_lead:
             best, best_j = math.inf, 0
-            for j in range(n):
-                gap = x[j] - x0
-                if gap > 0.0 and lane[j] == l0 and gap <= LEADER_RANGE and gap < best:
-                    best, best_j = gap, j  # strictly smaller: argmin's first minimum
+            k = ahead_k[1]
+            if k < ahead_hi[1]:
+                gap = x[perm[k]] - x0
+                if gap > 0.0 and gap <= LEADER_RANGE:
+                    best, best_j = gap, perm[k]  # the nearest; equal x: the lowest index first
             if best < math.inf:
                 lead_dv = vx[best_j] - v0
                 inv_gap = 1.0 / max(best, MIN_GAP)
@@ -181,65 +220,76 @@ def _context_kernel(x, lane, vx, rows, cols, out):  # noqa: ANN001, ANN202
             c = cols[3 + which]
             if c < 0:
                 continue
+            first = 0 if which != 2 else 2
+            last = 2 if which != 1 else 0
             count = 0
-            for j in range(n):
-                gap = x[j] - x0
-                dl = lane[j] - l0
-                if which == 0:
-                    ok = abs(dl) <= 1
-                elif which == 1:
-                    ok = dl == -1
-                else:
-                    ok = dl == 1
-                m = 1.0 if gap > 0.0 and gap <= AHEAD_RANGE and ok else 0.0
-                count += int(m)
-                prod[j] = (vx[j] - v0) * m
+            for d in range(first, last + 1):
+                k, hi = ahead_k[d], ahead_hi[d]
+                while k < hi:
+                    gap = x[perm[k]] - x0
+                    if gap > AHEAD_RANGE:
+                        break
+                    if gap > 0.0:
+                        js[count] = perm[k]
+                        count += 1
+                    k += 1
             if count == 0:
                 out[r, c] = 0.0
                 continue
+            # Index order, as NumPy meets them (insertion sort: a handful of vehicles).
+            for a in range(1, count):
+                j, b = js[a], a - 1
+                while b >= 0 and js[b] > j:
+                    js[b + 1] = js[b]
+                    b -= 1
+                js[b + 1] = j
+            for a in range(count):
+                vs[a] = (vx[js[a]] - v0) * 1.0
             nt, nv = 1, 0
-            t_start[0], t_len[0], t_comb[0] = 0, n, False
+            t_start[0], t_len[0], t_ia[0], t_ib[0], t_comb[0] = 0, n, 0, count, False
             while nt:
                 nt -= 1
-                s, m_len, comb = t_start[nt], t_len[nt], t_comb[nt]
+                s, m_len, ia, ib, comb = t_start[nt], t_len[nt], t_ia[nt], t_ib[nt], t_comb[nt]
                 if comb:
                     nv -= 1
                     vals[nv - 1] = vals[nv - 1] + vals[nv]
+                elif ia == ib:
+                    vals[nv] = 0.0  # only zeros in this part
+                    nv += 1
                 elif m_len < 8:
                     res = 0.0
-                    for i in range(s, s + m_len):
-                        res += prod[i]
+                    for a in range(ia, ib):
+                        res += vs[a]
                     vals[nv] = res
                     nv += 1
                 elif m_len <= _PW_BLOCK:
-                    r0, r1, r2, r3 = prod[s], prod[s + 1], prod[s + 2], prod[s + 3]
-                    r4, r5, r6, r7 = prod[s + 4], prod[s + 5], prod[s + 6], prod[s + 7]
-                    i = s + 8
+                    # Eight accumulators over the first m_len - m_len % 8 terms, then the tail.
                     stop = s + m_len - (m_len % 8)
-                    while i < stop:
-                        r0 += prod[i]
-                        r1 += prod[i + 1]
-                        r2 += prod[i + 2]
-                        r3 += prod[i + 3]
-                        r4 += prod[i + 4]
-                        r5 += prod[i + 5]
-                        r6 += prod[i + 6]
-                        r7 += prod[i + 7]
-                        i += 8
-                    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-                    while i < s + m_len:
-                        res += prod[i]
-                        i += 1
+                    for q in range(8):
+                        acc[q] = 0.0
+                    a = ia
+                    while a < ib and js[a] < stop:
+                        acc[(js[a] - s) % 8] += vs[a]
+                        a += 1
+                    res = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+                    while a < ib:
+                        res += vs[a]
+                        a += 1
                     vals[nv] = res
                     nv += 1
                 else:
                     half = m_len // 2
                     half -= half % 8
+                    split = ia
+                    while split < ib and js[split] < s + half:
+                        split += 1
                     # Combine once both halves are summed; the first half is pushed last, so it
                     # is summed first and sits below the second on the value stack.
                     t_start[nt], t_len[nt], t_comb[nt] = s, m_len, True
                     t_start[nt + 1], t_len[nt + 1], t_comb[nt + 1] = s + half, m_len - half, False
+                    t_ia[nt + 1], t_ib[nt + 1] = split, ib
                     t_start[nt + 2], t_len[nt + 2], t_comb[nt + 2] = s, half, False
+                    t_ia[nt + 2], t_ib[nt + 2] = ia, split
                     nt += 3
             # The reduction starts from add's identity 0.0 (which turns a sum of -0.0 into 0.0).
             out[r, c] = (0.0 + vals[0]) / count

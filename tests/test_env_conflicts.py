@@ -136,3 +136,15 @@ def test_compiled_warnings_equal_the_numpy_reference_at_every_step() -> None:
         warned += len(ref["rogue_ids"])
     assert warned > 0
     env.close()
+
+
+@pytest.mark.parametrize("m, n", [(100, 20), (5000, 1000)])
+def test_rows_of_is_the_last_row_of_each_id(m, n):
+    """Small tables are scanned, large ones binary-searched: the same answers (the last of repeated ids)."""
+    from roguesim.envs.conflict_warnings import rows_of
+
+    rng = np.random.default_rng(m)
+    table = rng.integers(0, m // 2, m)  # ids repeat
+    ids = rng.integers(-1, m, n)  # some absent
+    want = np.array([max(np.flatnonzero(table == v), default=-1) for v in ids])
+    assert np.array_equal(rows_of(table, ids), want)

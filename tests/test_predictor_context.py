@@ -51,11 +51,11 @@ def test_compiled_context_equals_numpy_bit_for_bit(seed: int) -> None:
     """backend "numba" == the NumPy reference to the bit: frames on both sides of NumPy's 8-wide and
     128-long summation blocks, ties in position and speed, any subset and order of the inputs."""
     rng = np.random.default_rng(seed)
-    for n in (1, 2, 7, 8, 9, 16, 101, 127, 128, 129, 200, 257, 300, 1000):
+    for n in (1, 2, 7, 8, 9, 16, 101, 127, 128, 129, 200, 257, 300, 1000, 4001):
         x = rng.uniform(0, rng.choice([60.0, 400.0, 3000.0]), n)
         if n % 2:
             x = np.round(x)  # equal positions: argmin's first minimum decides the leader
-        lane = rng.integers(0, 4, n)
+        lane = rng.integers(-1 if seed % 2 else 0, 4, n)  # any lane ids (-1: the loader's unknown)
         vx = np.round(rng.uniform(10, 35, n), int(rng.integers(0, 3)))
         rows = rng.choice(n, min(n, 25), replace=False)
         if n > 2:
