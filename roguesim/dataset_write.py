@@ -206,18 +206,26 @@ def commit_streamed_episode(directory: str | os.PathLike[str], episode: Streamed
 
 @contextlib.contextmanager
 def _interrupts_deferred() -> Iterator[None]:
-    """Ctrl-C (SIGINT) waits until the block is done (main thread, POSIX); elsewhere a no-op."""
+    """Ctrl-C (SIGINT) waits until the block is done (main thread); elsewhere a no-op.
+
+    The handler is swapped for one that only notes the signal, then restored and the signal raised
+    again after the block. Blocking SIGINT at the OS level alone is not enough: a SIGINT that came
+    just before the block has already been caught by the C-level handler, and Python would raise its
+    KeyboardInterrupt at some bytecode inside the block (between the data and the metadata)."""
     import signal
     import threading
 
-    block = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
-    if block:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught: list[int] = []
+    old = signal.signal(signal.SIGINT, lambda signum, frame: caught.append(signum))
     try:
         yield
     finally:
-        if block:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)  # a pending SIGINT is delivered now
+        signal.signal(signal.SIGINT, old)
+        if caught:
+            signal.raise_signal(signal.SIGINT)  # delivered now, to the handler the caller had
 
 
 def write_encoded_episode(directory: str | os.PathLike[str], episode: EncodedEpisode) -> None:
