@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import functools
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -57,6 +58,20 @@ _START_RIGHT_WEIGHT = 0.25  # each lane further right holds this much more of th
 _START_SLOT_SPARE = 1.25  # slots per lane at reset, as a multiple of the vehicles per lane
 # Least front-to-front time headway of a vehicle placed on the road (at reset or recycled) [s].
 _START_HEADWAY = 1.2
+
+
+@functools.lru_cache(maxsize=32)
+def _class_cdf(mix: tuple[tuple[str, float], ...], heavy: bool) -> tuple[list[str], np.ndarray]:
+    """The classes a vehicle can be drawn from (heavy ones too, or not) and their cumulative shares,
+    as Generator.choice normalises them."""
+    names = [n for n, w in mix if w > 0 and (heavy or not is_heavy(VEHICLE_CLASSES[n]))]
+    p = np.array([w for n, w in mix if n in names], dtype=float)
+    p = p / p.sum() if names else p
+    cdf = p.cumsum()
+    if names:
+        cdf /= cdf[-1]
+    cdf.setflags(write=False)
+    return names, cdf
 
 
 def apportion(weights: Mapping[str, float], total: int) -> list[str]:
@@ -280,12 +295,12 @@ class RogueHighwayEnv(HighwayEnv):
             self.road.sync_ego()
 
     def _draw_class(self, heavy: bool = True) -> str:
-        mix = self.config["vehicle_mix"]
-        names = [n for n in mix if mix[n] > 0 and (heavy or not is_heavy(VEHICLE_CLASSES[n]))]
+        names, cdf = _class_cdf(tuple(self.config["vehicle_mix"].items()), heavy)
         if not names:  # a mix of heavy classes only: a speeder becomes a car
             return "car"
-        p = np.array([mix[n] for n in names], dtype=float)
-        return names[int(self.np_random.choice(len(names), p=p / p.sum()))]
+        # Generator.choice(p=...) exactly (one uniform, searched in the normalised cumulative sum),
+        # without rebuilding and checking p for every vehicle.
+        return names[int(np.searchsorted(cdf, self.np_random.random(), side="right"))]
 
     def _draw_target_speed(self, vclass: str) -> float:
         lo, hi = VEHICLE_CLASSES[vclass].speed_fraction
@@ -294,7 +309,8 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _driver_rng(self) -> np.random.Generator:
         """A fresh RNG stream for one vehicle's driver and behaviour parameters."""
-        return np.random.default_rng(int(self.np_random.integers(2**63)))
+        # np.random.default_rng(seed), without its argument dispatch: the same stream.
+        return np.random.Generator(np.random.PCG64(int(self.np_random.integers(2**63))))
 
     def _make_ego(self, lane_id: int, x: float) -> Vehicle:
         lane = self.road.network.get_lane(("0", "1", lane_id))
