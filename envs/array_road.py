@@ -19,7 +19,7 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.config import VEHICLE_CLASSES, VehicleClass
-from roguesim.envs.drivers import DRIVER_MODEL, HEAVY_MAX_SPEED, DriverModel, draw, is_heavy
+from roguesim.envs.drivers import DRIVER_MODEL, DriverModel, draw_driver, is_heavy
 from roguesim.envs.traffic_arrays import (
     E_BRAKING,
     E_FOLLOWER,
@@ -87,14 +87,13 @@ from roguesim.envs.traffic_arrays import (
     N_EVENT,
     RoadGeometry,
     TrafficArrays,
-    closest_lane,
     gather,
 )
 from roguesim.envs.traffic_kernels import collide, decide, move
+from roguesim.envs.vehicles import cutin_wait, draw_behaviour
 
 CLASS_NAMES: tuple[str, ...] = tuple(VEHICLE_CLASSES)
 _SEGMENT = ("0", "1")  # the straight road's only segment (highway-env's straight_road_network)
-ZIGZAG_LANE_MARGIN = 0.05  # [m], envs.vehicles.ZIGZAG_LANE_MARGIN
 
 
 def driver_row(
@@ -107,71 +106,54 @@ def driver_row(
     lane_width: float,
     model: DriverModel = DRIVER_MODEL,
 ) -> dict[int, float]:
-    """The float columns of one new driver, drawn with `rng` in the order HumanDriver.setup_driver and
-    the rogue behaviours' setup_rogue draw them (envs.drivers, envs.vehicles)."""
-    heavy = is_heavy(vclass)
-    lo, hi = model.time_headway_range
+    """The float columns of one new driver: the parameters both engines draw (drivers.draw_driver,
+    then vehicles.draw_behaviour for a rogue, on `rng`), under the table's column names."""
+    p = draw_driver(rng, vclass, target_speed, model)
+    if kind != "normal":
+        p.update(
+            draw_behaviour(rng, kind, rogue, speed_limit, lane_width, vclass.width, p["COMFORT_ACC_MAX"])
+        )
     row = {
-        F_BRAKE_MAX: vclass.brake_max,
+        F_BRAKE_MAX: p["BRAKE_MAX"],
         F_ACC_MAX: vclass.acc_max,
         F_B: -vclass.comfort_acc_min,
-        F_V0: min(target_speed, HEAVY_MAX_SPEED) if heavy else target_speed,
-        F_VMAX: HEAVY_MAX_SPEED if heavy else Vehicle.MAX_SPEED,
-        F_LC_DELAY: IDMVehicle.LANE_CHANGE_DELAY,
+        F_V0: p.get("target_speed", target_speed),
+        F_VMAX: p.get("MAX_SPEED", Vehicle.MAX_SPEED),
+        F_LC_DELAY: p.get("LANE_CHANGE_DELAY", IDMVehicle.LANE_CHANGE_DELAY),
+        F_LATE_B: p.get("late_braking", 0.0),
     }
-    row[F_A] = vclass.comfort_acc_max * draw(rng, model.acc_scale)
-    t = model.time_headway_median * math.exp(model.time_headway_sigma * float(rng.standard_normal()))
-    row[F_T] = min(max(t, lo), hi)
-    row[F_S0] = draw(rng, model.jam_distance)
-    row[F_POLITE] = draw(rng, model.politeness)
-    row[F_BIAS] = draw(rng, model.keep_right_bias)
-    row[F_ATH] = model.lane_change_threshold
-    row[F_SAFE_B] = model.safe_braking
-    row[F_RIGHT_LOOK] = model.right_lookahead
-    row[F_LC_DUR] = draw(rng, model.lane_change_duration)
-    sd = draw(rng, model.lane_noise_sd)
-    for (amp, w, ph), period in zip(
-        ((F_N1_AMP, F_N1_W, F_N1_PH), (F_N2_AMP, F_N2_W, F_N2_PH)), model.lane_noise_periods
-    ):
-        row[amp], row[w], row[ph] = (
-            sd,
-            2.0 * math.pi / draw(rng, period),
-            float(rng.uniform(0.0, 2.0 * math.pi)),
-        )
+    row.update({col: p[name] for name, col in _DRIVER_COLUMNS.items()})
+    row.update({col: p.get(name, 0.0) for name, col in _CUTIN_COLUMNS.items()})
+    # Lateral sinusoids: the lane-keeping wander, or a zig-zag's single one (w = 2 pi / period, as
+    # ZigZagBehaviour computes it).
     if kind == "zigzag":
-        s = rogue["zigzag"]
-        room = (lane_width - vclass.width) / 2 - ZIGZAG_LANE_MARGIN
-        row[F_N1_AMP] = min(draw(rng, s["amplitude"]), max(room, 0.0))
-        row[F_N1_W] = 2.0 * math.pi / draw(rng, s["period"])
-        row[F_N1_PH] = float(rng.uniform(0.0, 2.0 * math.pi))
-        row[F_N2_AMP] = row[F_N2_W] = row[F_N2_PH] = 0.0
-    elif kind == "cutin":
-        s = rogue["cutin"]
-        row[F_CUT_RATE] = draw(rng, s["rate"])
-        row[F_CUT_CLEAR] = draw(rng, s["min_clearance"])
-        row[F_CUT_TGAP] = draw(rng, s["min_time_gap"])
-        row[F_CUT_DUR] = draw(rng, s["duration"])
-        row[F_CUT_NEXT] = cutin_wait(rng, row[F_CUT_RATE], 0.0)
-    elif kind == "speeding":
-        s = rogue["speeding"]
-        row[F_V0] = draw(rng, s["speed_factor"]) * speed_limit
-        row[F_VMAX] = float(s["max_speed"])
-        row[F_A] *= 1.5
-        row[F_POLITE] = row[F_BIAS] = row[F_RIGHT_LOOK] = 0.0
-        row[F_ATH], row[F_SAFE_B], row[F_LC_DELAY] = 0.1, 3.0, 0.5
-    elif kind == "tailgating":
-        s = rogue["tailgating"]
-        row[F_T] = draw(rng, s["time_wanted"])
-        row[F_S0] = draw(rng, s["jam_distance"])
-        row[F_V0] = draw(rng, s["speed_factor"]) * speed_limit
-        row[F_ATH] = 1.0
-        row[F_LATE_B] = draw(rng, s["approach_braking"])
+        waves = ((p["zigzag_amplitude"], 2.0 * math.pi / p["zigzag_period"], p["zigzag_phase"]),)
+    else:
+        waves = p["lane_noise"]
+    for k, cols in enumerate(((F_N1_AMP, F_N1_W, F_N1_PH), (F_N2_AMP, F_N2_W, F_N2_PH))):
+        row.update(zip(cols, waves[k] if k < len(waves) else (0.0, 0.0, 0.0)))
     return row
 
 
-def cutin_wait(rng: np.random.Generator, rate: float, clock: float) -> float:
-    """The time of a cut-in rogue's next attempt: a Poisson process of `rate` per second."""
-    return math.inf if rate <= 0 else clock + float(rng.exponential(1.0 / rate))
+# Driver parameters (drivers.draw_driver's names) and the columns that hold them.
+_DRIVER_COLUMNS = {
+    "COMFORT_ACC_MAX": F_A,
+    "TIME_WANTED": F_T,
+    "JAM_DISTANCE": F_S0,
+    "POLITENESS": F_POLITE,
+    "KEEP_RIGHT_BIAS": F_BIAS,
+    "LANE_CHANGE_MIN_ACC_GAIN": F_ATH,
+    "SAFE_BRAKING": F_SAFE_B,
+    "RIGHT_LOOKAHEAD": F_RIGHT_LOOK,
+    "LANE_CHANGE_DURATION": F_LC_DUR,
+}
+_CUTIN_COLUMNS = {
+    "cutin_rate": F_CUT_RATE,
+    "cutin_clearance": F_CUT_CLEAR,
+    "cutin_time_gap": F_CUT_TGAP,
+    "cutin_duration": F_CUT_DUR,
+    "next_cutin": F_CUT_NEXT,
+}
 
 
 class VehicleView(IDMVehicle):
@@ -242,7 +224,7 @@ class ArrayRoad(Road):
         v.collidable = v.solid = v.check_collisions = True
         v.log, v.history, v.route, v.prediction_type = (
             [],
-            deque(maxlen=self.HISTORY),
+            deque(maxlen=Vehicle.HISTORY_SIZE),
             None,
             "constant_steering",
         )
@@ -253,8 +235,6 @@ class ArrayRoad(Road):
         v.color = self.rogue_color if v.is_rogue else None
         self._view_cache[row] = v
         return v
-
-    HISTORY = Vehicle.HISTORY_SIZE
 
     def neighbour_vehicles(self, vehicle: Vehicle, lane_index: LaneIndex = None):
         """Road.neighbour_vehicles on the arrays (views of the rows found)."""
@@ -372,7 +352,7 @@ class ArrayRoad(Road):
         f[F_HEADING], f[F_SPEED] = ego.heading, ego.speed
         f[F_ACC] = (ego.action or {}).get("acceleration", 0.0)
         f[F_V0] = getattr(ego, "target_speed", ego.speed)
-        lane = ego.lane_index[2] if ego.lane_index else closest_lane(float(f[F_Y]), self.geometry)
+        lane = ego.lane_index[2]
         i[I_LANE] = lane
         target = getattr(ego, "target_lane_index", None)
         i[I_TARGET] = target[2] if target else lane
@@ -486,4 +466,4 @@ class ArrayRoad(Road):
         return rows, table
 
 
-__all__ = ["ArrayRoad", "VehicleView", "driver_row", "cutin_wait"]
+__all__ = ["ArrayRoad", "VehicleView", "driver_row"]

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from highway_env import utils
@@ -51,6 +52,37 @@ class DriverModel:
 
 
 DRIVER_MODEL = DriverModel()
+
+
+def draw_driver(
+    rng: np.random.Generator, vclass: VehicleClass, target_speed: float, model: DriverModel = DRIVER_MODEL
+) -> dict[str, Any]:
+    """One human driver's parameters, drawn with `rng` (the vehicle's own stream), under the names
+    HumanDriver's attributes have; both engines take a driver from here (the array engine maps
+    the names to its table's columns)."""
+    lo, hi = model.time_headway_range
+    heavy = is_heavy(vclass)
+    params: dict[str, Any] = {"heavy": heavy, "BRAKE_MAX": vclass.brake_max}
+    params["COMFORT_ACC_MAX"] = vclass.comfort_acc_max * draw(rng, model.acc_scale)
+    t = model.time_headway_median * math.exp(model.time_headway_sigma * float(rng.standard_normal()))
+    params["TIME_WANTED"] = min(max(t, lo), hi)
+    params["JAM_DISTANCE"] = draw(rng, model.jam_distance)
+    params["POLITENESS"] = draw(rng, model.politeness)
+    params["KEEP_RIGHT_BIAS"] = draw(rng, model.keep_right_bias)
+    params["LANE_CHANGE_MIN_ACC_GAIN"] = model.lane_change_threshold
+    params["SAFE_BRAKING"] = model.safe_braking
+    params["RIGHT_LOOKAHEAD"] = model.right_lookahead
+    params["LANE_CHANGE_DURATION"] = draw(rng, model.lane_change_duration)
+    sd = draw(rng, model.lane_noise_sd)
+    # Two sinusoids of amplitude sd each: SD sqrt(sd^2/2 + sd^2/2) = sd.
+    params["lane_noise"] = tuple(
+        (sd, 2.0 * math.pi / draw(rng, period), float(rng.uniform(0.0, 2.0 * math.pi)))
+        for period in model.lane_noise_periods
+    )
+    if heavy:
+        params["MAX_SPEED"] = HEAVY_MAX_SPEED
+        params["target_speed"] = min(target_speed, HEAVY_MAX_SPEED)
+    return params
 
 
 def draw(rng: np.random.Generator, value: float | tuple[float, float] | list[float]) -> float:
@@ -112,31 +144,11 @@ class HumanDriver:
     def setup_driver(
         self, rng: np.random.Generator, vclass: VehicleClass, model: DriverModel = DRIVER_MODEL
     ) -> None:
-        """Draw this driver's parameters (with `rng`, this vehicle's own stream)."""
+        """Draw this driver's parameters (with `rng`, this vehicle's own stream): draw_driver's."""
         self.driver_rng = rng
         self.clock = 0.0
-        self.heavy = is_heavy(vclass)
-        self.BRAKE_MAX = vclass.brake_max
-        self.COMFORT_ACC_MAX = vclass.comfort_acc_max * draw(rng, model.acc_scale)
-        lo, hi = model.time_headway_range
-        t = model.time_headway_median * math.exp(model.time_headway_sigma * float(rng.standard_normal()))
-        self.TIME_WANTED = min(max(t, lo), hi)
-        self.JAM_DISTANCE = draw(rng, model.jam_distance)
-        self.POLITENESS = draw(rng, model.politeness)
-        self.KEEP_RIGHT_BIAS = draw(rng, model.keep_right_bias)
-        self.LANE_CHANGE_MIN_ACC_GAIN = model.lane_change_threshold
-        self.SAFE_BRAKING = model.safe_braking
-        self.RIGHT_LOOKAHEAD = model.right_lookahead
-        self.LANE_CHANGE_DURATION = draw(rng, model.lane_change_duration)
-        sd = draw(rng, model.lane_noise_sd)
-        # Two sinusoids of amplitude sd each: SD sqrt(sd^2/2 + sd^2/2) = sd.
-        self.lane_noise = tuple(
-            (sd, 2.0 * math.pi / draw(rng, period), float(rng.uniform(0.0, 2.0 * math.pi)))
-            for period in model.lane_noise_periods
-        )
-        if self.heavy:
-            self.MAX_SPEED = HEAVY_MAX_SPEED
-            self.target_speed = min(self.target_speed, HEAVY_MAX_SPEED)
+        for name, value in draw_driver(rng, vclass, self.target_speed, model).items():
+            setattr(self, name, value)
         self._move_lane = self.target_lane_index
         self._move_start = -math.inf
         self._move_from = 0.0

@@ -8,7 +8,6 @@ Rows are reused: a recycled vehicle takes the row of the one it replaces (with a
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -97,13 +96,3 @@ class TrafficArrays:
 def gather(table: np.ndarray, rows: np.ndarray, columns: tuple[int, ...]) -> np.ndarray:
     """table[rows][:, columns] in one fancy index (np.ix_ costs more than the copy at 100 rows)."""
     return table[rows[:, None], np.array(columns)]
-
-
-def closest_lane(y: float, geometry: RoadGeometry) -> int:
-    """highway-env's closest lane of a straight road: least |y - lane centre|, first lane on ties."""
-    best, best_d = 0, math.inf
-    for k in range(geometry.lanes):
-        d = abs(y - geometry.lane_y(k))
-        if d < best_d:
-            best, best_d = k, d
-    return best

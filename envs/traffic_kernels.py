@@ -26,6 +26,7 @@ from roguesim.predictor.cache import numba_cache_dir
 
 numba_cache_dir()  # before the first @njit(cache=True): compiled kernels go to the user cache directory
 
+from highway_env.vehicle.controller import ControlledVehicle  # noqa: E402
 from numba import njit  # noqa: E402
 
 from roguesim.envs import drivers  # noqa: E402
@@ -93,13 +94,14 @@ from roguesim.envs.traffic_arrays import (  # noqa: E402
     K_CUTIN,
 )
 
-# highway-env's ControlledVehicle gains and limits (envs.drivers steers with the same law).
-KP_LATERAL = 1.0 / 0.6  # [1/s]
-KP_HEADING = 1.0 / 0.2  # [1/s]
-MAX_STEERING = math.pi / 3  # [rad]
+# highway-env's ControlledVehicle gains and limits (envs.drivers steers with the same law), and
+# the drivers' constants: plain floats here, which numba compiles in as constants.
+KP_LATERAL = float(ControlledVehicle.KP_LATERAL)  # [1/s]
+KP_HEADING = float(ControlledVehicle.KP_HEADING)  # [1/s]
+MAX_STEERING = float(ControlledVehicle.MAX_STEERING_ANGLE)  # [rad]
 LANE_MARGIN = 1.0  # [m] Road.neighbour_vehicles counts a vehicle this far beyond a lane's edge in it
-EMERGENCY_GAP = 0.5  # [m], envs.drivers.EMERGENCY_GAP
-ABORT_DURATION = 2.0  # [s], envs.drivers.ABORT_DURATION
+EMERGENCY_GAP = drivers.EMERGENCY_GAP  # [m]
+ABORT_DURATION = drivers.ABORT_DURATION  # [s]
 COLLISION_MARGIN = 1e-6  # [m] slack of the broad phase
 
 

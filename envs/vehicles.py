@@ -7,6 +7,7 @@ and on the scenario's FastIDMVehicle (`fast: True`), e.g. `ZigZagVehicle` and `F
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from highway_env.vehicle.behavior import IDMVehicle
@@ -41,14 +42,82 @@ def apply_class(vehicle: IDMVehicle, vclass: VehicleClass) -> None:
 ZIGZAG_LANE_MARGIN = 0.05  # [m] a weaver's body stays this far inside its lane lines
 
 
+def cutin_wait(rng: np.random.Generator, rate: float, clock: float) -> float:
+    """The time of a cut-in rogue's next attempt: a Poisson process of `rate` per second."""
+    return math.inf if rate <= 0 else clock + float(rng.exponential(1.0 / rate))
+
+
+def draw_behaviour(
+    rng: np.random.Generator,
+    kind: str,
+    settings: dict,
+    speed_limit: float,
+    lane_width: float,
+    width: float,
+    comfort_acc_max: float,
+) -> dict[str, Any]:
+    """A rogue's behaviour parameters from `settings` (config["rogue"]), drawn with `rng` after its
+    driver's (drivers.draw_driver), under the names the behaviour classes' attributes have; both
+    engines take a rogue from here. `comfort_acc_max` is the driver's drawn IDM a."""
+    if kind == "zigzag":
+        s = settings["zigzag"]
+        room = (lane_width - width) / 2 - ZIGZAG_LANE_MARGIN
+        return {
+            "zigzag_amplitude": min(draw(rng, s["amplitude"]), max(room, 0.0)),
+            "lane_noise": (),
+            "zigzag_period": draw(rng, s["period"]),
+            "zigzag_phase": float(rng.uniform(0.0, 2.0 * math.pi)),
+        }
+    if kind == "cutin":
+        s = settings["cutin"]
+        params = {
+            "cutin_rate": draw(rng, s["rate"]),
+            "cutin_clearance": draw(rng, s["min_clearance"]),
+            "cutin_time_gap": draw(rng, s["min_time_gap"]),
+            "cutin_duration": draw(rng, s["duration"]),
+        }
+        params["next_cutin"] = cutin_wait(rng, params["cutin_rate"], 0.0)  # the driver's clock starts at 0
+        return params
+    if kind == "speeding":
+        s = settings["speeding"]
+        # Passes briskly on either side, into tighter gaps, and checks for a gap twice a second.
+        return {
+            "target_speed": draw(rng, s["speed_factor"]) * speed_limit,
+            "MAX_SPEED": float(s["max_speed"]),
+            "COMFORT_ACC_MAX": comfort_acc_max * 1.5,
+            "POLITENESS": 0.0,
+            "KEEP_RIGHT_BIAS": 0.0,
+            "LANE_CHANGE_MIN_ACC_GAIN": 0.1,
+            "SAFE_BRAKING": 3.0,
+            "LANE_CHANGE_DELAY": 0.5,
+            "RIGHT_LOOKAHEAD": 0.0,
+        }
+    if kind == "tailgating":
+        s = settings["tailgating"]
+        return {
+            "TIME_WANTED": draw(rng, s["time_wanted"]),
+            "JAM_DISTANCE": draw(rng, s["jam_distance"]),
+            "target_speed": draw(rng, s["speed_factor"]) * speed_limit,
+            "LANE_CHANGE_MIN_ACC_GAIN": 1.0,  # rather sits on a bumper than passes
+            "late_braking": draw(rng, s["approach_braking"]),
+        }
+    return {}
+
+
 class RogueBehaviour:
     """Common state of a rogue vehicle: its own RNG stream (the driver's clock is HumanDriver's)."""
 
     behaviour = "rogue"
 
     def setup_rogue(self, rng: np.random.Generator, settings: dict, speed_limit: float) -> None:
-        """Draw this vehicle's behaviour parameters from `settings` with `rng`."""
+        """Draw this vehicle's behaviour parameters from `settings` with `rng` (draw_behaviour's)."""
         self.rogue_rng = rng
+        lane_width = getattr(self.lane, "width", 4.0)
+        params = draw_behaviour(
+            rng, self.behaviour, settings, speed_limit, lane_width, self.WIDTH, self.COMFORT_ACC_MAX
+        )
+        for name, value in params.items():
+            setattr(self, name, value)
 
 
 class ZigZagBehaviour(RogueBehaviour):
@@ -56,15 +125,6 @@ class ZigZagBehaviour(RogueBehaviour):
     amplitude keeps the body inside the lane (ZIGZAG_LANE_MARGIN from its lines)."""
 
     behaviour = "zigzag"
-
-    def setup_rogue(self, rng: np.random.Generator, settings: dict, speed_limit: float) -> None:
-        super().setup_rogue(rng, settings, speed_limit)
-        s = settings["zigzag"]
-        room = (getattr(self.lane, "width", 4.0) - self.WIDTH) / 2 - ZIGZAG_LANE_MARGIN
-        self.zigzag_amplitude = min(draw(rng, s["amplitude"]), max(room, 0.0))
-        self.lane_noise = ()
-        self.zigzag_period = draw(rng, s["period"])
-        self.zigzag_phase = float(rng.uniform(0.0, 2.0 * math.pi))
 
     def lateral_reference(self) -> tuple[float, float]:
         """The lane-change glide plus `amplitude * sin(2 pi t / period + phase)`."""
@@ -79,21 +139,10 @@ class CutInBehaviour(RogueBehaviour):
     without aborting; otherwise drives as its human driver (MOBIL)."""
 
     behaviour = "cutin"
-
-    def setup_rogue(self, rng: np.random.Generator, settings: dict, speed_limit: float) -> None:
-        super().setup_rogue(rng, settings, speed_limit)
-        s = settings["cutin"]
-        self.cutin_rate = draw(rng, s["rate"])
-        self.cutin_clearance = draw(rng, s["min_clearance"])
-        self.cutin_time_gap = draw(rng, s["min_time_gap"])
-        self.cutin_duration = draw(rng, s["duration"])
-        self.next_cutin = self._draw_wait()
-        self._cutting_in = False
+    _cutting_in = False
 
     def _draw_wait(self) -> float:
-        if self.cutin_rate <= 0:
-            return math.inf
-        return self.clock + float(self.rogue_rng.exponential(1.0 / self.cutin_rate))
+        return cutin_wait(self.rogue_rng, self.cutin_rate, self.clock)
 
     def _lane_change_duration(self) -> float:
         return self.cutin_duration if self._cutting_in else self.LANE_CHANGE_DURATION
@@ -174,34 +223,11 @@ class SpeedingBehaviour(RogueBehaviour):
 
     behaviour = "speeding"
 
-    def setup_rogue(self, rng: np.random.Generator, settings: dict, speed_limit: float) -> None:
-        super().setup_rogue(rng, settings, speed_limit)
-        s = settings["speeding"]
-        self.target_speed = draw(rng, s["speed_factor"]) * speed_limit
-        self.MAX_SPEED = float(s["max_speed"])
-        # Passes briskly on either side, into tighter gaps, and checks for a gap twice a second.
-        self.COMFORT_ACC_MAX *= 1.5
-        self.POLITENESS = 0.0
-        self.KEEP_RIGHT_BIAS = 0.0
-        self.LANE_CHANGE_MIN_ACC_GAIN = 0.1
-        self.SAFE_BRAKING = 3.0
-        self.LANE_CHANGE_DELAY = 0.5
-        self.RIGHT_LOOKAHEAD = 0.0
-
 
 class TailgatingBehaviour(RogueBehaviour):
     """Follows with a much shorter IDM time headway and jam distance than normal drivers."""
 
     behaviour = "tailgating"
-
-    def setup_rogue(self, rng: np.random.Generator, settings: dict, speed_limit: float) -> None:
-        super().setup_rogue(rng, settings, speed_limit)
-        s = settings["tailgating"]
-        self.TIME_WANTED = draw(rng, s["time_wanted"])
-        self.JAM_DISTANCE = draw(rng, s["jam_distance"])
-        self.target_speed = draw(rng, s["speed_factor"]) * speed_limit
-        self.LANE_CHANGE_MIN_ACC_GAIN = 1.0  # rather sits on a bumper than passes
-        self.late_braking = draw(rng, s["approach_braking"])
 
     def _gap_ratio(self, v: float, v_front: float, gap: float) -> float:
         """s*/s with a late, hard approach: closing in at dv, the planned braking distance is the
