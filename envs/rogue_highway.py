@@ -35,10 +35,12 @@ from roguesim.envs.traffic_arrays import (
     F_LENGTH,
     F_SPEED,
     F_X,
+    F_Y,
     I_CRASHED,
     I_LANE,
     I_VID,
     RoadGeometry,
+    gather,
 )
 from roguesim.envs.vehicles import apply_class, label, vehicle_classes
 
@@ -58,6 +60,19 @@ _START_RIGHT_WEIGHT = 0.25  # each lane further right holds this much more of th
 _START_SLOT_SPARE = 1.25  # slots per lane at reset, as a multiple of the vehicles per lane
 # Least front-to-front time headway of a vehicle placed on the road (at reset or recycled) [s].
 _START_HEADWAY = 1.2
+
+
+def capped_start_speeds(x: np.ndarray, lane: np.ndarray, length: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """`speed` capped so every vehicle has a front-to-front time headway of at least _START_HEADWAY
+    to its leader in the same lane (by lane, then x; equal x keep their order)."""
+    order = np.lexsort((-x, lane))
+    lead, back = order[:-1], order[1:]
+    same = lane[lead] == lane[back]
+    lead, back = lead[same], back[same]
+    gap = x[lead] - x[back] - (length[lead] + length[back]) / 2
+    out = speed.copy()
+    out[back] = np.minimum(speed[back], np.maximum(gap + length[lead], 0.0) / _START_HEADWAY)
+    return out
 
 
 @functools.lru_cache(maxsize=32)
@@ -243,10 +258,8 @@ class RogueHighwayEnv(HighwayEnv):
             target = self._draw_target_speed(vclass)
             speed = min(target, cfg["speed_limit"]) * rng.uniform(0.85, 1.0)
             vehicles.append(self._make_vehicle(kind, vclass, lane_id, x, speed, target))
-        if self.arrays_engine:
-            self._cap_start_speeds_rows()
-            return
-        self.road.vehicles.extend(vehicles)
+        if not self.arrays_engine:
+            self.road.vehicles.extend(vehicles)
         self._cap_start_speeds()
 
     def _keep_heavy_right(self, placed: list[list]) -> None:
@@ -268,31 +281,26 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _cap_start_speeds(self) -> None:
         """Slow every vehicle down to a front-to-front time headway of at least _START_HEADWAY to its
-        leader in the same lane (front vehicles first, so the caps propagate back)."""
-        by_lane: dict[int, list[Vehicle]] = {}
-        for v in self.road.vehicles:
-            by_lane.setdefault(v.lane_index[2], []).append(v)
-        for lane in by_lane.values():
-            lane.sort(key=lambda v: -v.position[0])
-            for leader, v in zip(lane, lane[1:]):
-                gap = leader.position[0] - v.position[0] - (leader.LENGTH + v.LENGTH) / 2
-                v.speed = min(v.speed, max(gap + leader.LENGTH, 0.0) / _START_HEADWAY)
-
-    def _cap_start_speeds_rows(self) -> None:
-        """_cap_start_speeds on the array engine's rows (the ego's row included)."""
-        t = self.road.traffic
-        rows = t.alive_rows()
-        f, lanes = t.f, t.i[rows, I_LANE]
-        for k in np.unique(lanes):
-            lane = rows[lanes == k]
-            lane = lane[np.argsort(-f[lane, F_X], kind="stable")]
-            for leader, r in zip(lane, lane[1:]):
-                gap = f[leader, F_X] - f[r, F_X] - (f[leader, F_LENGTH] + f[r, F_LENGTH]) / 2
-                f[r, F_SPEED] = min(f[r, F_SPEED], max(gap + f[leader, F_LENGTH], 0.0) / _START_HEADWAY)
-        if self.road.ego_external:
-            self.vehicle.speed = float(f[0, F_SPEED])
-        else:
-            self.road.sync_ego()
+        leader in the same lane (capped_start_speeds on either engine)."""
+        if self.arrays_engine:
+            t = self.road.traffic
+            rows = t.alive_rows()
+            f = t.f
+            f[rows, F_SPEED] = capped_start_speeds(
+                f[rows, F_X], t.i[rows, I_LANE], f[rows, F_LENGTH], f[rows, F_SPEED]
+            )
+            if self.road.ego_external:
+                self.vehicle.speed = float(f[0, F_SPEED])
+            else:
+                self.road.sync_ego()
+            return
+        vehicles = self.road.vehicles
+        x, lane, length, speed = (
+            np.array(column, dtype=np.float64)
+            for column in zip(*((v.position[0], v.lane_index[2], v.LENGTH, v.speed) for v in vehicles))
+        )
+        for v, capped in zip(vehicles, capped_start_speeds(x, lane, length, speed).tolist()):
+            v.speed = capped
 
     def _draw_class(self, heavy: bool = True) -> str:
         names, cdf = _class_cdf(tuple(self.config["vehicle_mix"].items()), heavy)
@@ -416,61 +424,57 @@ class RogueHighwayEnv(HighwayEnv):
     def _record_collisions(self) -> None:
         """Append a record for every vehicle whose crashed flag went up during the last tick."""
         if self.arrays_engine:
-            self._record_collisions_rows()
+            t = self.road.traffic
+            if not t.i[:, I_CRASHED].any():
+                return
+            rows = t.alive_rows()
+            names = [t.names[r] for r in rows]
+            self._add_crash_records(
+                t.i[rows, I_VID],
+                [c for c, _ in names],
+                [b for _, b in names],
+                [b not in ("normal", "ego") for _, b in names],
+                gather(t.f, rows, (F_X, F_Y)),
+                t.f[rows, F_SPEED],
+                t.i[rows, I_CRASHED] == 1,
+            )
             return
-        new = [v for v in self.road.vehicles if v.crashed and v.vehicle_id not in self._crash_times]
-        if not new:
+        vehicles = self.road.vehicles
+        if not any(v.crashed for v in vehicles):
             return
-        crashed = [v for v in self.road.vehicles if v.crashed]
-        t = self.steps * self.sim_dt
-        for v in new:
-            others = [o for o in crashed if o is not v]
-            other = min(others, key=lambda o: float(np.hypot(*(o.position - v.position))), default=None)
-            record = {
-                "time": t,
-                "vehicle_id": v.vehicle_id,
-                "vehicle_class": v.vehicle_class,
-                "behaviour": v.behaviour,
-                "is_rogue": v.is_rogue,
-                "x": float(v.position[0]),
-                "y": float(v.position[1]),
-                "speed": float(v.speed),
-                "other_id": other.vehicle_id if other is not None else -1,
-            }
-            self._crash_times[v.vehicle_id] = t
-            self.collisions.append(record)
-            self._step_collisions.append(record)
+        self._add_crash_records(
+            np.array([v.vehicle_id for v in vehicles]),
+            [v.vehicle_class for v in vehicles],
+            [v.behaviour for v in vehicles],
+            [v.is_rogue for v in vehicles],
+            np.array([v.position for v in vehicles], dtype=np.float64),
+            np.array([v.speed for v in vehicles], dtype=np.float64),
+            np.array([v.crashed for v in vehicles]),
+        )
 
-    def _record_collisions_rows(self) -> None:
-        """_record_collisions on the array engine's rows."""
-        t = self.road.traffic
-        if not t.i[:, I_CRASHED].any():
-            return
-        rows = t.alive_rows()
-        crashed = rows[t.i[rows, I_CRASHED] == 1]
-        new = [int(r) for r in crashed if int(t.i[r, I_VID]) not in self._crash_times]
-        if not new:
-            return
+    def _add_crash_records(
+        self, ids, classes: list, behaviours: list, rogue: list, xy: np.ndarray, speed: np.ndarray, crashed
+    ) -> None:
+        """Records of the newly crashed among these vehicles (road order), each with the nearest other
+        crashed vehicle."""
+        wrecks = np.flatnonzero(crashed)
+        new = [int(k) for k in wrecks if int(ids[k]) not in self._crash_times]
         time = self.steps * self.sim_dt
-        xy = t.f[crashed][:, :2]
-        for r in new:
-            d = np.hypot(*(xy - t.f[r, :2]).T)
-            d[crashed == r] = np.inf
-            other = int(t.i[crashed[np.argmin(d)], I_VID]) if crashed.size > 1 else -1
-            vclass, kind = t.names[r]
-            vid = int(t.i[r, I_VID])
+        for k in new:
+            d = np.hypot(*(xy[wrecks] - xy[k]).T)
+            d[wrecks == k] = np.inf
             record = {
                 "time": time,
-                "vehicle_id": vid,
-                "vehicle_class": vclass,
-                "behaviour": kind,
-                "is_rogue": kind not in ("normal", "ego"),
-                "x": float(t.f[r, F_X]),
-                "y": float(t.f[r, 1]),
-                "speed": float(t.f[r, F_SPEED]),
-                "other_id": other,
+                "vehicle_id": int(ids[k]),
+                "vehicle_class": classes[k],
+                "behaviour": behaviours[k],
+                "is_rogue": bool(rogue[k]),
+                "x": float(xy[k, 0]),
+                "y": float(xy[k, 1]),
+                "speed": float(speed[k]),
+                "other_id": int(ids[wrecks[np.argmin(d)]]) if wrecks.size > 1 else -1,
             }
-            self._crash_times[vid] = time
+            self._crash_times[record["vehicle_id"]] = time
             self.collisions.append(record)
             self._step_collisions.append(record)
 
@@ -479,33 +483,26 @@ class RogueHighwayEnv(HighwayEnv):
         cfg, road = self.config, self.road
         t = road.traffic
         ego_x = float(t.f[0, F_X])
-        half, limit = cfg["traffic_length"] / 2, cfg["traffic_length"] / 2 + cfg["recycle_margin"]
+        limit = cfg["traffic_length"] / 2 + cfg["recycle_margin"]
         rows = t.alive_rows()
         rows = rows[rows != 0]
         leaving = rows[np.abs(t.f[rows, F_X] - ego_x) > limit].tolist()
-        clear_after = cfg["wreck_clear_time"]
-        if clear_after is not None:
-            now = self.steps * self.sim_dt
-            for r in rows[t.i[rows, I_CRASHED] == 1]:
-                vid = int(t.i[r, I_VID])
-                if r not in leaving and now - self._crash_times.get(vid, now) > clear_after:
-                    leaving.append(int(r))
+        leaving += [
+            int(r)
+            for r in rows[t.i[rows, I_CRASHED] == 1]
+            if r not in leaving and self._wreck_due(int(t.i[r, I_VID]))
+        ]
         if not leaving:
             return
         _, table = road.rows_table()
         for row in leaving:
             vclass, kind = t.names[row]
-            old_x, old_length, old_vid = float(t.f[row, F_X]), float(t.f[row, F_LENGTH]), int(t.i[row, I_VID])
-            edge = ego_x + (half if old_x < ego_x else -half)
-            spot = self._spawn_spot(table, edge, old_length, is_heavy(VEHICLE_CLASSES[vclass]))
-            if spot is None:
+            entry = self._entry(table, float(t.f[row, F_X]), ego_x, float(t.f[row, F_LENGTH]), vclass)
+            if entry is None:
                 continue  # no room at the entry now: try again later
-            lane_id, speed, room_ahead, edge = spot
-            target = self._draw_target_speed(vclass)
-            speed = target if speed is None else min(speed, target)
-            speed = min(speed, room_ahead / _START_HEADWAY)
+            old_vid = int(t.i[row, I_VID])
             road.remove_row(row)
-            self._make_vehicle(kind, vclass, lane_id, edge, speed, target, row=row)
+            self._make_vehicle(kind, vclass, *entry, row=row)
             self._crash_times.pop(old_vid, None)
             _, table = road.rows_table()
 
@@ -520,7 +517,7 @@ class RogueHighwayEnv(HighwayEnv):
         cfg = self.config
         ego = self.vehicle
         ego_x = float(ego.position[0])
-        half, limit = cfg["traffic_length"] / 2, cfg["traffic_length"] / 2 + cfg["recycle_margin"]
+        limit = cfg["traffic_length"] / 2 + cfg["recycle_margin"]
         vehicles = self.road.vehicles
         dx = np.fromiter((v.position[0] for v in vehicles), dtype=np.float64, count=len(vehicles)) - ego_x
         leaving = [vehicles[i] for i in np.flatnonzero(np.abs(dx) > limit) if vehicles[i] is not ego]
@@ -530,16 +527,10 @@ class RogueHighwayEnv(HighwayEnv):
         table = self._lane_table()
         removed = set()
         for old in leaving:
-            edge = ego_x + (half if old.position[0] < ego_x else -half)
-            heavy = is_heavy(VEHICLE_CLASSES[old.vehicle_class])
-            spot = self._spawn_spot(table, edge, old.LENGTH, heavy)
-            if spot is None:
+            entry = self._entry(table, float(old.position[0]), ego_x, old.LENGTH, old.vehicle_class)
+            if entry is None:
                 continue  # no room at the entry now: try again later
-            lane_id, speed, room_ahead, edge = spot
-            target = self._draw_target_speed(old.vehicle_class)
-            speed = target if speed is None else min(speed, target)
-            speed = min(speed, room_ahead / _START_HEADWAY)  # front-to-front room
-            new = self._make_vehicle(old.behaviour, old.vehicle_class, lane_id, edge, speed, target)
+            new = self._make_vehicle(old.behaviour, old.vehicle_class, *entry)
             self.road.vehicles.append(new)
             removed.add(id(old))
             self._crash_times.pop(old.vehicle_id, None)
@@ -553,18 +544,33 @@ class RogueHighwayEnv(HighwayEnv):
         Without this, wrecks inside the traffic stretch stay forever: once they block every lane
         ahead of the ego, the ego stops and nothing ever leaves the stretch again (gridlock).
         """
-        clear_after = self.config["wreck_clear_time"]
-        if clear_after is None:
-            return []
-        now = self.steps * self.sim_dt
         return [
             v
             for v in self.road.vehicles
-            if v.crashed
-            and v is not self.vehicle
-            and id(v) not in skip
-            and now - self._crash_times.get(v.vehicle_id, now) > clear_after
+            if v.crashed and v is not self.vehicle and id(v) not in skip and self._wreck_due(v.vehicle_id)
         ]
+
+    def _wreck_due(self, vehicle_id: int) -> bool:
+        """Whether the wreck `vehicle_id` has stood longer than `wreck_clear_time` (None: never)."""
+        clear_after = self.config["wreck_clear_time"]
+        now = self.steps * self.sim_dt
+        return clear_after is not None and now - self._crash_times.get(vehicle_id, now) > clear_after
+
+    def _entry(
+        self, table: np.ndarray, old_x: float, ego_x: float, length: float, vclass: str
+    ) -> tuple[int, float, float, float] | None:
+        """(lane, x, speed, desired speed) of a vehicle of `vclass` replacing one that left at `old_x`:
+        at the other end of the stretch, as fast as its neighbours and its room allow; None when
+        there is no room there now."""
+        half = self.config["traffic_length"] / 2
+        edge = ego_x + (half if old_x < ego_x else -half)
+        spot = self._spawn_spot(table, edge, length, is_heavy(VEHICLE_CLASSES[vclass]))
+        if spot is None:
+            return None
+        lane_id, speed, room_ahead, x = spot
+        target = self._draw_target_speed(vclass)
+        speed = target if speed is None else min(speed, target)
+        return lane_id, x, min(speed, room_ahead / _START_HEADWAY), target  # front-to-front room
 
     def _lane_table(self) -> np.ndarray:
         """Rows of x, lane id, target lane id, length, speed, crashed for every vehicle."""
