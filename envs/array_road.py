@@ -89,7 +89,7 @@ from roguesim.envs.traffic_arrays import (
     TrafficArrays,
     gather,
 )
-from roguesim.envs.traffic_kernels import collide, decide, move
+from roguesim.envs.traffic_kernels import collide, decide, lane_members, move, neighbours_at
 from roguesim.envs.vehicles import cutin_wait, draw_behaviour
 
 CLASS_NAMES: tuple[str, ...] = tuple(VEHICLE_CLASSES)
@@ -181,6 +181,7 @@ class ArrayRoad(Road):
         self._events = np.zeros((16, N_EVENT))
         self._views: list[Vehicle] | None = None
         self._view_cache: dict[int, VehicleView] = {}
+        self._members: tuple | None = None
         super().__init__(*args, **kwargs)
 
     # ----- highway-env's Road interface ----------------------------------------------------------------
@@ -237,26 +238,17 @@ class ArrayRoad(Road):
         return v
 
     def neighbour_vehicles(self, vehicle: Vehicle, lane_index: LaneIndex = None):
-        """Road.neighbour_vehicles on the arrays (views of the rows found)."""
+        """Road.neighbour_vehicles by the kernels' rule (traffic_kernels.neighbours_at), as views."""
         lane_index = lane_index or vehicle.lane_index
-        if not lane_index:
+        if not lane_index or not 0 <= lane_index[2] < self.geometry.lanes:
             return None, None
-        f, i = self.traffic.f, self.traffic.i
-        k = lane_index[2]
-        s = float(vehicle.position[0])
-        me = self._row_of(vehicle)
-        on = (i[:, I_ALIVE] == 1) & (
-            np.abs(f[:, F_Y] - self.geometry.lane_y(k)) <= self.geometry.lane_width / 2 + 1
+        if self._members is None:  # the lanes' sorted members, once per tick
+            t = self.traffic
+            self._members = lane_members(t.f, t.i, self.geometry.lanes, self.geometry.lane_width)
+        front, rear = neighbours_at(
+            self._members, lane_index[2], float(vehicle.position[0]), self._row_of(vehicle)
         )
-        if me >= 0:
-            on[me] = False
-        rows = np.flatnonzero(on)
-        x = f[rows, F_X]
-        ahead, behind = rows[x >= s], rows[x < s]
-        # Ties as the kernels (and highway-env) break them: the last leader in row order, the first follower.
-        front = self.view(int(ahead[::-1][np.argmin(f[ahead[::-1], F_X])])) if ahead.size else None
-        rear = self.view(int(behind[np.argmax(f[behind, F_X])])) if behind.size else None
-        return front, rear
+        return (self.view(int(front)) if front >= 0 else None), (self.view(int(rear)) if rear >= 0 else None)
 
     def _row_of(self, vehicle: Vehicle) -> int:
         if self.objects_vehicles and vehicle is self.objects_vehicles[0]:
@@ -343,6 +335,7 @@ class ArrayRoad(Road):
         """Forget the views (the arrays moved on)."""
         self._views = None
         self._view_cache = {}
+        self._members = None
 
     def mirror_ego(self) -> None:
         """Write the ego object's state into row 0."""

@@ -192,8 +192,13 @@ def lane_members(f, i, lanes, width):
 def neighbours(f, members, k, r):
     """(leader, follower) rows of row r in lane k (-1 where there is none); `members` is the
     (rows, counts, x) triple of lane_members."""
+    return neighbours_at(members, k, f[r, F_X], r)
+
+
+@njit(cache=True)
+def neighbours_at(members, k, s, r):
+    """(leader, follower) rows at x = s in lane k, row r left out (-1: none left out)."""
     rows, counts, keys = members
-    s = f[r, F_X]
     c = counts[k]
     lo, hi = 0, c
     while lo < hi:
