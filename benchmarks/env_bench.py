@@ -17,7 +17,6 @@ column says why and is left out.
 from __future__ import annotations
 
 import argparse
-import resource
 import shutil
 import sys
 import tempfile
@@ -27,6 +26,7 @@ from pathlib import Path
 from roguesim import envs
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from generate_bench import cpu_seconds  # noqa: E402  (benchmarks/ is on sys.path: a sibling script)
 
 
 def scenario(n_vehicles: int, engine: str, fast: bool = True, prediction: bool = False) -> dict:
@@ -75,12 +75,6 @@ def sumo(vehicles: list[int], steps: int, repeats: int) -> dict[int, float] | No
     return sumo_rates(vehicles, steps=steps, repeats=repeats)
 
 
-def _cpu_seconds() -> float:
-    own = resource.getrusage(resource.RUSAGE_SELF)
-    children = resource.getrusage(resource.RUSAGE_CHILDREN)
-    return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
-
-
 def generate_rows_per_second(engine: str, episodes: int, duration: float) -> float:
     """Rows per CPU second of `generate_dataset` (one worker, default scenario) on `engine`."""
     from roguesim.generate import GenerateSettings, generate_dataset
@@ -88,9 +82,9 @@ def generate_rows_per_second(engine: str, episodes: int, duration: float) -> flo
     out = Path(tempfile.mkdtemp(prefix=f"roguesim-bench-{engine}-"))
     try:
         settings = GenerateSettings(episodes=episodes, duration=duration, env_config={"engine": engine})
-        cpu = _cpu_seconds()
+        cpu = cpu_seconds()
         summary = generate_dataset(out, settings, workers=1, progress=False)
-        return summary.rows / (_cpu_seconds() - cpu)
+        return summary.rows / (cpu_seconds() - cpu)
     finally:
         shutil.rmtree(out, ignore_errors=True)
 

@@ -115,7 +115,8 @@ def bench_formats(vehicles: int, frames: int, repeat: int, source: str | None) -
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _cpu_seconds() -> float:
+def cpu_seconds() -> float:
+    """CPU seconds of this process and its reaped children (worker processes)."""
     own = resource.getrusage(resource.RUSAGE_SELF)
     children = resource.getrusage(resource.RUSAGE_CHILDREN)
     return own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
@@ -146,11 +147,11 @@ def bench_generate(episodes: int, duration: float, rogues: int, normals: int, fm
             settings = GenerateSettings(
                 episodes=episodes, duration=duration, rogues=rogues, normals=normals, seed=0, fmt=fmt
             )
-            cpu0 = _cpu_seconds()
+            cpu0 = cpu_seconds()
             t0 = time.perf_counter()
             summary = generate_dataset(out, settings, workers=workers, progress=False)
             wall = time.perf_counter() - t0
-            cpu = _cpu_seconds() - cpu0
+            cpu = cpu_seconds() - cpu0
             files = {p.name: p.read_bytes() for p in sorted(out.iterdir())}
             same = "-" if reference is None else str(files == reference)
             reference = reference or files

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -280,16 +281,30 @@ def stopping_margins(
 
 
 def _stop_behind(env, follower: str, standing: str, speed: float) -> float:
+    """The bumper gap at which a `follower` arriving at `speed` comes to rest behind a standing
+    `standing` (the ego), on either engine; -1 if either crashed."""
     env.reset(seed=0)
-    if env.arrays_engine:
-        return _stop_behind_rows(env, follower, standing, speed)
-    ego, other = env.road.vehicles
-    lead_x = float(ego.position[0])
-    # The ego becomes the standing vehicle; the other vehicle arrives from 400 m behind at `speed`.
-    env.road.vehicles = [ego, other]
+    state = (_place_rows if env.arrays_engine else _place_objects)(env, follower, standing, speed)
+    for _ in range(int(60 / env.sim_dt)):
+        env.road.act()
+        env.road.step(env.sim_dt)
+        distance, gap, other_speed, crashed = state()
+        if crashed:
+            return -1.0
+        if other_speed < 0.01 and distance < 100:
+            break
+    return gap
+
+
+def _place_objects(env, follower: str, standing: str, speed: float) -> Callable[[], tuple]:
+    """The object engine's two vehicles placed for _stop_behind; a reader of (centre distance,
+    bumper gap, follower speed, any crash)."""
     from roguesim.envs.config import VEHICLE_CLASSES
     from roguesim.envs.vehicles import apply_class
 
+    ego, other = env.road.vehicles
+    lead_x = float(ego.position[0])
+    env.road.vehicles = [ego, other]
     apply_class(ego, VEHICLE_CLASSES[standing])
     ego.speed, ego.target_speed = 0.0, 0.0
     ego.enable_lane_change = False
@@ -298,23 +313,22 @@ def _stop_behind(env, follower: str, standing: str, speed: float) -> float:
     other.position[:] = (lead_x - 400.0, ego.position[1])
     other.speed = other.target_speed = speed
     other.enable_lane_change = False
-    for _ in range(int(60 / env.sim_dt)):
-        env.road.act()
-        env.road.step(env.sim_dt)
-        if other.crashed or ego.crashed:
-            return -1.0
-        if other.speed < 0.01 and ego.position[0] - other.position[0] < 100:
-            break
-    return float(ego.position[0] - other.position[0] - (ego.LENGTH + other.LENGTH) / 2)
+
+    def state() -> tuple:
+        distance = ego.position[0] - other.position[0]
+        gap = float(distance - (ego.LENGTH + other.LENGTH) / 2)
+        return distance, gap, other.speed, other.crashed or ego.crashed
+
+    return state
 
 
-def _stop_behind_rows(env, follower: str, standing: str, speed: float) -> float:
-    """_stop_behind on the array engine: row 0 (the autopilot ego) stands, the other row arrives."""
+def _place_rows(env, follower: str, standing: str, speed: float) -> Callable[[], tuple]:
+    """_place_objects on the array engine: row 0 (the autopilot ego) stands, the other row arrives."""
     import math
 
     from roguesim.envs.array_road import driver_row
     from roguesim.envs.config import VEHICLE_CLASSES
-    from roguesim.envs.traffic_arrays import F_DIAG, F_LENGTH, F_SPEED, F_V0, F_WIDTH, F_X, I_CRASHED
+    from roguesim.envs.traffic_arrays import F_DIAG, F_LENGTH, F_SPEED, F_V0, F_WIDTH, F_X, I_CRASHED, I_VID
 
     road = env.road
     f, i = road.traffic.f, road.traffic.i
@@ -332,16 +346,15 @@ def _stop_behind_rows(env, follower: str, standing: str, speed: float) -> float:
         road.geometry.lane_width,
     )
     road.add_vehicle(
-        int(i[other, 1]), "normal", follower, 0, float(f[0, F_X]) - 400.0, speed, params, row=other
+        int(i[other, I_VID]), "normal", follower, 0, float(f[0, F_X]) - 400.0, speed, params, row=other
     )
-    for _ in range(int(60 / env.sim_dt)):
-        road.act()
-        road.step(env.sim_dt)
-        if i[0, I_CRASHED] or i[other, I_CRASHED]:
-            return -1.0
-        if f[other, F_SPEED] < 0.01 and f[0, F_X] - f[other, F_X] < 100:
-            break
-    return float(f[0, F_X] - f[other, F_X] - (f[0, F_LENGTH] + f[other, F_LENGTH]) / 2)
+
+    def state() -> tuple:
+        distance = f[0, F_X] - f[other, F_X]
+        gap = float(distance - (f[0, F_LENGTH] + f[other, F_LENGTH]) / 2)
+        return distance, gap, f[other, F_SPEED], bool(i[0, I_CRASHED] or i[other, I_CRASHED])
+
+    return state
 
 
 # ----- targets -------------------------------------------------------------------------------------
