@@ -21,6 +21,7 @@ from highway_env.vehicle.kinematics import Vehicle
 from roguesim.envs.config import VEHICLE_CLASSES, VehicleClass
 from roguesim.envs.drivers import DRIVER_MODEL, DriverModel, draw_driver, is_heavy
 from roguesim.envs.traffic_arrays import (
+    CLASSES,
     E_BRAKING,
     E_FOLLOWER,
     E_FROM,
@@ -92,7 +93,6 @@ from roguesim.envs.traffic_arrays import (
 from roguesim.envs.traffic_kernels import collide, decide, lane_members, move, neighbours_at
 from roguesim.envs.vehicles import cutin_wait, draw_behaviour
 
-CLASS_NAMES: tuple[str, ...] = tuple(VEHICLE_CLASSES)
 _SEGMENT = ("0", "1")  # the straight road's only segment (highway-env's straight_road_network)
 
 
@@ -231,7 +231,7 @@ class ArrayRoad(Road):
         )
         v.enable_lane_change, v.timer = True, float(f[F_TIMER])
         v.vehicle_id = int(i[I_VID])
-        v.vehicle_class, v.behaviour = CLASS_NAMES[int(i[I_VCLASS])], KINDS[int(i[I_KIND])]
+        v.vehicle_class, v.behaviour = CLASSES[int(i[I_VCLASS])], KINDS[int(i[I_KIND])]
         v.is_rogue = v.behaviour != "normal"
         v.color = self.rogue_color if v.is_rogue else None
         self._view_cache[row] = v
@@ -417,11 +417,10 @@ class ArrayRoad(Road):
             1,
             vehicle_id,
             KIND_CODE[kind],
-            CLASS_NAMES.index(vclass),
+            CLASSES.index(vclass),
         )
         i[I_HEAVY], i[I_HUMAN] = int(is_heavy(c)), 1
         i[I_LANE] = i[I_TARGET] = i[I_MOVE_LANE] = lane
-        t.names[row] = (vclass, kind)
         if rng is not None:
             self.rngs[row] = rng
         self.changed()
@@ -439,10 +438,9 @@ class ArrayRoad(Road):
         self.ego_external = external
         t = self.traffic
         t.i[0, I_ALIVE], t.i[0, I_VID], t.i[0, I_KIND] = 1, 0, KIND_CODE["normal"]
-        t.i[0, I_VCLASS] = CLASS_NAMES.index("car")
+        t.i[0, I_VCLASS] = CLASSES.index("car")
         t.f[0, F_LENGTH], t.f[0, F_WIDTH] = ego.LENGTH, ego.WIDTH
         t.f[0, F_DIAG] = ego.diagonal
-        t.names[0] = ("car", "ego")
         if external:
             t.i[0, I_EXTERNAL], t.i[0, I_HUMAN] = 1, 0
             t.f[0, F_BRAKE_MAX] = getattr(ego, "BRAKE_MAX", brake_max)

@@ -428,12 +428,12 @@ class RogueHighwayEnv(HighwayEnv):
             if not t.i[:, I_CRASHED].any():
                 return
             rows = t.alive_rows()
-            names = [t.names[r] for r in rows]
+            classes, behaviours = t.labels(rows)
             self._add_crash_records(
                 t.i[rows, I_VID],
-                [c for c, _ in names],
-                [b for _, b in names],
-                [b not in ("normal", "ego") for _, b in names],
+                classes,
+                behaviours,
+                [b not in ("normal", "ego") for b in behaviours],
                 gather(t.f, rows, (F_X, F_Y)),
                 t.f[rows, F_SPEED],
                 t.i[rows, I_CRASHED] == 1,
@@ -496,7 +496,7 @@ class RogueHighwayEnv(HighwayEnv):
             return
         _, table = road.rows_table()
         for row in leaving:
-            vclass, kind = t.names[row]
+            (vclass,), (kind,) = t.labels(np.array([row]))
             entry = self._entry(table, float(t.f[row, F_X]), ego_x, float(t.f[row, F_LENGTH]), vclass)
             if entry is None:
                 continue  # no room at the entry now: try again later

@@ -8,8 +8,8 @@ from itertools import chain
 import numpy as np
 
 from roguesim.envs.array_road import ArrayRoad
-from roguesim.envs.config import VEHICLE_CLASSES
 from roguesim.envs.traffic_arrays import (
+    CLASSES,
     F_ACC,
     F_HEADING,
     F_LENGTH,
@@ -28,7 +28,7 @@ from roguesim.envs.traffic_arrays import (
 )
 
 # Row codes to names, as arrays (one take per frame instead of a list of strings).
-CLASS_NAMES = np.array(list(VEHICLE_CLASSES))
+CLASS_NAMES = np.array(CLASSES)
 KIND_NAMES = np.array([*KINDS, "ego"])
 
 

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from roguesim.envs.config import VEHICLE_CLASSES
+
 # ----- float columns --------------------------------------------------------------------------------
 F_X, F_Y, F_HEADING, F_SPEED = 0, 1, 2, 3
 F_ACC, F_STEER = 4, 5  # last applied (clipped) acceleration [m/s2] and steering [rad]
@@ -40,6 +42,7 @@ N_INT = 15
 # Behaviour codes (I_KIND); the ego is "normal" when on autopilot.
 KINDS: tuple[str, ...] = ("normal", "zigzag", "cutin", "speeding", "tailgating")
 KIND_CODE = {name: k for k, name in enumerate(KINDS)}
+CLASSES: tuple[str, ...] = tuple(VEHICLE_CLASSES)  # class codes (I_VCLASS) to names
 K_CUTIN = KIND_CODE["cutin"]
 
 # Columns of one cut-in event written by the decision kernel.
@@ -65,7 +68,6 @@ class TrafficArrays:
     def __init__(self, capacity: int = 128) -> None:
         self.f = np.zeros((capacity, N_FLOAT), dtype=np.float64)
         self.i = np.zeros((capacity, N_INT), dtype=np.int64)
-        self.names: list[tuple[str, str]] = [("", "")] * capacity  # (vehicle class, behaviour) per row
 
     @property
     def capacity(self) -> int:
@@ -83,14 +85,18 @@ class TrafficArrays:
         old = self.capacity
         self.f = np.vstack([self.f, np.zeros_like(self.f)])
         self.i = np.vstack([self.i, np.zeros_like(self.i)])
-        self.names = self.names + [("", "")] * old
         return old
 
     def release(self, row: int) -> None:
         """Free `row` (its values are overwritten by the next vehicle given it)."""
         self.f[row] = 0.0
         self.i[row] = 0
-        self.names[row] = ("", "")
+
+    def labels(self, rows: np.ndarray) -> tuple[list[str], list[str]]:
+        """(vehicle classes, behaviours) of `rows`, from their codes; row 0, the ego, is "ego"."""
+        classes = [CLASSES[c] for c in self.i[rows, I_VCLASS].tolist()]
+        kinds = self.i[rows, I_KIND].tolist()
+        return classes, ["ego" if r == 0 else KINDS[k] for r, k in zip(rows.tolist(), kinds)]
 
 
 def gather(table: np.ndarray, rows: np.ndarray, columns: tuple[int, ...]) -> np.ndarray:
