@@ -189,6 +189,8 @@ def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
             f"{where}: not a readable .npz file (a weights file is a zip archive; "
             f"this one starts with {head!r})"
         )
+    # What NumPy's zip reader raises on a damaged archive: zipfile raises NotImplementedError for a
+    # member stored with a compression method it lacks and RuntimeError for an encrypted one.
     damaged = (
         OSError,
         ValueError,

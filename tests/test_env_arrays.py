@@ -11,7 +11,7 @@ from highway_env.envs.common.observation import KinematicObservation
 
 from roguesim import envs
 from roguesim.envs.array_road import ArrayRoad, VehicleView
-from roguesim.envs.traffic_arrays import F_SPEED, F_X, F_Y, I_CRASHED, I_TARGET, I_VID
+from roguesim.envs.traffic_arrays import F_SPEED, F_X, F_Y, I_CRASHED, I_LANE, I_TARGET, I_VID
 from roguesim.envs.traffic_kernels import lane_members, neighbours
 
 BASE = {"engine": "arrays", "prediction": False, "duration": 1000}
@@ -212,7 +212,7 @@ def test_lane_changes_happen_and_heavy_vehicles_keep_right():
     for _ in range(400):
         env.step(1)
         rows = t.alive_rows()
-        changed |= set(t.i[rows[t.i[rows, I_TARGET] != t.i[rows, 7]], I_VID].tolist())
+        changed |= set(t.i[rows[t.i[rows, I_TARGET] != t.i[rows, I_LANE]], I_VID].tolist())
         s = envs.traffic_snapshot(env)
         heavy = np.isin(s.vehicle_class, ["truck", "heavy_truck"])
         assert not np.any(heavy & (s.lane == 0) & (np.abs(s.y) < 1.0))
