@@ -1,10 +1,12 @@
-"""Vehicle-updates per second of rogue-highway-v0's engines side by side with Eclipse SUMO, scaling to
-10,000 vehicles, and `generate` throughput per engine.
+"""Vehicle-updates per second of rogue-highway-v0 side by side with stock highway-env and Eclipse SUMO,
+scaling to 10,000 vehicles, and `generate` throughput.
 
     python benchmarks/env_bench.py [--steps 400] [--repeats 3] [--vehicles 100 1000 10000] [--no-sumo]
 
-Every engine runs the same scenario and seed (ego on autopilot, 20 % rogue vehicles, the Kinematics
-observation computed every step, 20 Hz), interleaved and repeated; the best run of each is reported
+rogue-highway-v0 runs with and without the look-ahead on the same scenario and seed (ego on autopilot,
+20 % rogue vehicles, the Kinematics observation computed every step, 20 Hz); stock highway-env is
+`highway-v0` with as many IDMVehicles on four lanes at 20 Hz. Runs are interleaved and repeated; the
+best run of each is reported
 (the least disturbed by other processes on a shared machine). Rates are CPU time of this process.
 A vehicle-update is one vehicle advanced by one 0.05 s tick: (vehicles + ego) x steps / CPU seconds.
 Larger runs keep the default density (1500 m of four-lane road per 101 vehicles) on a longer road.
@@ -29,13 +31,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from generate_bench import cpu_seconds  # noqa: E402  (benchmarks/ is on sys.path: a sibling script)
 
 
-def scenario(n_vehicles: int, engine: str, fast: bool = True, prediction: bool = False) -> dict:
+def scenario(n_vehicles: int, prediction: bool = False) -> dict:
     """The default scenario with `n_vehicles` vehicles at the default density."""
     rogue = round(0.2 * n_vehicles)
     return {
         "ego_autopilot": True,
-        "engine": engine,
-        "fast": fast,
         "normal_vehicles_count": n_vehicles - rogue,
         "rogue_vehicles_count": rogue,
         "traffic_length": 1500.0 * (n_vehicles + 1) / 101,
@@ -45,14 +45,28 @@ def scenario(n_vehicles: int, engine: str, fast: bool = True, prediction: bool =
     }
 
 
-def updates_per_second(config: dict, steps: int, seed: int = 0, warmup: int = 70) -> float:
+STOCK = "stock highway-env (highway-v0)"
+
+
+def _make(config: dict | str):
+    """rogue-highway-v0 with `config`, or (STOCK) highway-v0 with 100 IDMVehicles + ego at 20 Hz."""
+    if config != STOCK:
+        return envs.RogueHighwayEnv(config=config), config["normal_vehicles_count"] + config[
+            "rogue_vehicles_count"
+        ] + 1
+    import gymnasium as gym
+
+    stock = {"vehicles_count": 100, "lanes_count": 4, "simulation_frequency": 20, "policy_frequency": 20}
+    return gym.make("highway-v0", config={**stock, "duration": 100000}).unwrapped, 101
+
+
+def updates_per_second(config: dict | str, steps: int, seed: int = 0, warmup: int = 70) -> float:
     """(vehicles + ego) x steps per CPU second of env.step() after `warmup` untimed steps (70: past the
     3 s of history after which the look-aheads, and their cost, start)."""
-    env = envs.RogueHighwayEnv(config=config)
+    env, n = _make(config)
     env.reset(seed=seed)
     for _ in range(warmup):
         env.step(1)
-    n = config["normal_vehicles_count"] + config["rogue_vehicles_count"] + 1
     start = time.process_time()
     for _ in range(steps):
         env.step(1)
@@ -61,7 +75,7 @@ def updates_per_second(config: dict, steps: int, seed: int = 0, warmup: int = 70
     return n * steps / elapsed
 
 
-def best(config: dict, steps: int, repeats: int, seed: int) -> float:
+def best(config: dict | str, steps: int, repeats: int, seed: int) -> float:
     return max(updates_per_second(config, steps, seed) for _ in range(repeats))
 
 
@@ -75,13 +89,13 @@ def sumo(vehicles: list[int], steps: int, repeats: int) -> dict[int, float] | No
     return sumo_rates(vehicles, steps=steps, repeats=repeats)
 
 
-def generate_rows_per_second(engine: str, episodes: int, duration: float) -> float:
-    """Rows per CPU second of `generate_dataset` (one worker, default scenario) on `engine`."""
+def generate_rows_per_second(episodes: int, duration: float) -> float:
+    """Rows per CPU second of `generate_dataset` (one worker, default scenario)."""
     from roguesim.generate import GenerateSettings, generate_dataset
 
-    out = Path(tempfile.mkdtemp(prefix=f"roguesim-bench-{engine}-"))
+    out = Path(tempfile.mkdtemp(prefix="roguesim-bench-"))
     try:
-        settings = GenerateSettings(episodes=episodes, duration=duration, env_config={"engine": engine})
+        settings = GenerateSettings(episodes=episodes, duration=duration)
         cpu = cpu_seconds()
         summary = generate_dataset(out, settings, workers=1, progress=False)
         return summary.rows / (cpu_seconds() - cpu)
@@ -91,7 +105,9 @@ def generate_rows_per_second(engine: str, episodes: int, duration: float) -> flo
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=400, help="timed steps per run (objects: a quarter)")
+    parser.add_argument(
+        "--steps", type=int, default=400, help="timed steps per run (stock highway-env: an eighth)"
+    )
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--vehicles", type=int, nargs="+", default=[100, 1000, 10000])
@@ -103,12 +119,10 @@ def main(argv: list[str] | None = None) -> None:
     sizes = sorted(set([100] + args.vehicles))
     sumo_rates = None if args.no_sumo else sumo(sizes, steps, repeats)
 
-    rows = [
-        ("objects, highway-env stock classes", scenario(100, "objects", fast=False), max(steps // 8, 20)),
-        ("objects, fast classes", scenario(100, "objects"), max(steps // 4, 40)),
-        ("arrays", scenario(100, "arrays"), steps),
-        ("arrays + look-ahead and warnings", scenario(100, "arrays", prediction=True), steps),
-        ("objects + look-ahead and warnings", scenario(100, "objects", prediction=True), max(steps // 4, 40)),
+    rows: list[tuple[str, dict | str, int]] = [
+        (STOCK, STOCK, max(steps // 8, 20)),
+        ("rogue-highway-v0", scenario(100), steps),
+        ("rogue-highway-v0 + look-ahead and warnings", scenario(100, prediction=True), steps),
     ]
     for _, config, _n in rows:  # compile and warm every path before timing any
         updates_per_second(config, 5, seed, warmup=5)
@@ -120,26 +134,24 @@ def main(argv: list[str] | None = None) -> None:
     print(
         f"\nrogue-highway-v0, 100 vehicles (80 normal + 20 rogue) + ego, 20 Hz, seed {seed}, Kinematics obs"
     )
-    print(f"{'engine':<36} {'steps/s':>9} {'veh-updates/s':>14} {'x SUMO':>7}")
+    print(f"{'':<44} {'steps/s':>9} {'veh-updates/s':>14} {'x SUMO':>7}")
     for name, _, _ in rows:
         r = rates[name]
-        print(f"{name:<36} {r / 101:9.0f} {r:14.3g} {'' if ref is None else f'{r / ref:7.2f}'}")
+        print(f"{name:<44} {r / 101:9.0f} {r:14.3g} {'' if ref is None else f'{r / ref:7.2f}'}")
     if ref is not None:
-        print(f"{'SUMO (libsumo, IDM + LC2013)':<36} {ref / 101:9.0f} {ref:14.3g} {1.0:7.2f}")
-    print(f"arrays / objects (fast): {rates['arrays'] / rates['objects, fast classes']:.1f}x")
+        print(f"{'SUMO (libsumo, IDM + LC2013)':<44} {ref / 101:9.0f} {ref:14.3g} {1.0:7.2f}")
+    print(f"rogue-highway-v0 / stock highway-env: {rates['rogue-highway-v0'] / rates[STOCK]:.1f}x")
 
-    print(
-        "\nscaling at the default density (arrays engine; + look-ahead: the default predictor and warnings)"
-    )
+    print("\nscaling at the default density (+ look-ahead: the default predictor and warnings)")
     print(
         f"{'vehicles':>8} {'us/vehicle-step':>16} {'veh-updates/s':>14} {'+ look-ahead':>13} "
         f"{'SUMO veh-upd/s':>15} {'x SUMO':>7} {'look-ahead x SUMO':>18}"
     )
     for n in sizes:
         k = steps if n <= 1000 else max(steps // 10, 20)
-        r = best(scenario(n, "arrays"), k, repeats, seed)
+        r = best(scenario(n), k, repeats, seed)
         p = max(
-            updates_per_second(scenario(n, "arrays", prediction=True), max(k // 4, 10), seed)
+            updates_per_second(scenario(n, prediction=True), max(k // 4, 10), seed)
             for _ in range(repeats if n <= 1000 else 1)
         )
         s = sumo_rates.get(n) if sumo_rates else None
@@ -150,10 +162,7 @@ def main(argv: list[str] | None = None) -> None:
         "\n`generate` rows per CPU second, default scenario, 1 worker, "
         f"2 episodes x {args.generate_duration:g} s"
     )
-    gen = {e: generate_rows_per_second(e, 2, args.generate_duration) for e in ("objects", "arrays")}
-    for e, r in gen.items():
-        print(f"{e:<8} {r:10.0f}")
-    print(f"arrays / objects: {gen['arrays'] / gen['objects']:.1f}x")
+    print(f"{generate_rows_per_second(2, args.generate_duration):10.0f}")
 
 
 if __name__ == "__main__":

@@ -37,7 +37,6 @@ from roguesim.envs.wrappers import RoguePredictionObservation
 def _config(prediction: dict | bool) -> dict:
     return {
         "ego_autopilot": True,
-        "fast": True,
         "normal_vehicles_count": 80,
         "rogue_vehicles_count": 20,
         "duration": 10_000,
@@ -160,7 +159,7 @@ _FIRST_STEP = """
 import time
 t0 = time.perf_counter()
 from roguesim import envs
-env = envs.RogueHighwayEnv(config={"ego_autopilot": True, "fast": True, "rogue_vehicles_count": 20,
+env = envs.RogueHighwayEnv(config={"ego_autopilot": True, "rogue_vehicles_count": 20,
                                    "prediction": {"weights": "ngsim", "history": 0.2}})
 env.reset(seed=0)
 t1 = time.perf_counter()

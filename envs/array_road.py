@@ -19,7 +19,7 @@ from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.config import VEHICLE_CLASSES, VehicleClass
-from roguesim.envs.drivers import DRIVER_MODEL, DriverModel, draw_driver, is_heavy
+from roguesim.envs.drivers import DRIVER_MODEL, DriverModel, cutin_wait, draw_behaviour, draw_driver, is_heavy
 from roguesim.envs.traffic_arrays import (
     CLASSES,
     E_BRAKING,
@@ -91,7 +91,6 @@ from roguesim.envs.traffic_arrays import (
     gather,
 )
 from roguesim.envs.traffic_kernels import collide, decide, lane_members, move, neighbours_at
-from roguesim.envs.vehicles import cutin_wait, draw_behaviour
 
 _SEGMENT = ("0", "1")  # the straight road's only segment (highway-env's straight_road_network)
 

@@ -43,7 +43,11 @@ VEHICLE_CLASSES: dict[str, VehicleClass] = {
 }
 
 BEHAVIOURS: tuple[str, ...] = ("zigzag", "cutin", "speeding", "tailgating")
-ENGINES: tuple[str, ...] = ("arrays", "objects")
+# Keys of earlier versions, and the one line a config naming them gets.
+RETIRED_KEYS: dict[str, str] = {
+    "engine": "the array engine (envs.array_road) is the only engine",
+    "fast": "the array engine (envs.array_road) is the only engine; for stock highway-env use highway-v0",
+}
 
 # Longest vehicle plus clearance: the road length one vehicle needs in a lane at spawn time.
 SLOT_LENGTH = max(c.length for c in VEHICLE_CLASSES.values()) + 2.0  # [m]
@@ -104,10 +108,6 @@ def scenario_defaults() -> dict:
         "wreck_clear_time": 10.0,
         "vehicle_mix": default_vehicle_mix(),
         "rogue": default_rogue_config(),
-        # "arrays": the traffic in arrays stepped by compiled kernels (envs.array_road); "objects": one
-        # highway-env vehicle object per car (envs.vehicles), the reference engine.
-        "engine": "arrays",
-        "fast": True,  # objects engine only; False: highway-env's stock Road, lanes, IDMVehicle, Kinematics
         "prediction": None,  # online-prediction settings, read by envs.online
         # Conflict warnings from the look-aheads (envs.conflict_warnings) in info["conflicts"]:
         # predicted bodies within this bumper-to-bumper gap [m]; None: no warnings.
@@ -177,6 +177,8 @@ def merge_nested(base: dict, override: Mapping, path: str, replace: frozenset[st
 def check_keys(config: Mapping, known: Mapping) -> None:
     """Raise ConfigError on a top-level key `known` lacks, suggesting the nearest known name."""
     for key in config:
+        if key in RETIRED_KEYS and key not in known:
+            raise ConfigError(f"config key {key!r} is gone: {RETIRED_KEYS[key]}")
         if key not in known:
             _unknown(key, list(known))
 
@@ -203,13 +205,9 @@ def validate(config: Mapping) -> None:
         _fail(
             "controlled_vehicles", config["controlled_vehicles"], "the scenario has exactly one ego vehicle"
         )
-    for key in ("ego_autopilot", "terminate_on_ego_crash", "fast"):
+    for key in ("ego_autopilot", "terminate_on_ego_crash"):
         if not isinstance(config[key], bool):
             _fail(key, config[key], "expected true or false")
-    if config["engine"] not in ENGINES:
-        _fail("engine", config["engine"], f"expected one of {', '.join(map(repr, ENGINES))}")
-    if config["engine"] == "arrays" and not config["fast"]:
-        _fail("fast", config["fast"], "highway-env's stock classes run on engine 'objects' only (set both)")
     if _number("speed_limit", config["speed_limit"]) <= 0:
         _fail("speed_limit", config["speed_limit"], "must be positive")
     length = _number("traffic_length", config["traffic_length"])

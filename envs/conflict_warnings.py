@@ -10,14 +10,11 @@ the conflict study passes the rogues' constant-velocity paths to compare with th
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Callable
-from itertools import chain
 from typing import Any, NamedTuple
 
 import numpy as np
 
-from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.snapshot import TrafficSnapshot
 from roguesim.envs.traffic_arrays import F_HEADING, F_LENGTH, F_SPEED, F_WIDTH, F_X, F_Y, I_VID
 from roguesim.predictor.cache import numba_cache_dir
@@ -53,17 +50,13 @@ def bodies_of(snapshot: TrafficSnapshot) -> Bodies:
 def road_bodies(env: Any) -> Bodies:
     """The bodies of every vehicle on `env`'s road, gathered in one pass (equal to `bodies_of` a
     snapshot; a quarter of its cost, which matters at every step)."""
-    road = env.unwrapped.road
-    if isinstance(road, ArrayRoad):
-        t = road.traffic
-        live = t.alive_rows()
-        h = t.f[live, F_HEADING]
-        # The same (n, 8) layout as below (the compiled conflict search sees the same array types),
-        # filled by one compiled pass from NumPy's cos and sin of the headings.
-        rows = np.empty((len(live), 8))
-        _compiled_bodies()(t.f, t.i, live, np.cos(h), np.sin(h), rows)
-    else:
-        rows = _object_rows(road.vehicles)
+    t = env.unwrapped.road.traffic
+    live = t.alive_rows()
+    h = t.f[live, F_HEADING]
+    # One (n, 8) table (id, x, y, vx, vy, heading, length, width), filled by one compiled pass from
+    # NumPy's cos and sin of the headings.
+    rows = np.empty((len(live), 8))
+    _compiled_bodies()(t.f, t.i, live, np.cos(h), np.sin(h), rows)
     return Bodies(rows[:, 0].astype(np.int64), rows[:, 1:3], rows[:, 3:5], rows[:, 5].copy(), rows[:, 6:8])
 
 
@@ -77,35 +70,14 @@ def _compiled_bodies() -> Callable:
 
 
 def _bodies_kernel(f, i, live, cos_h, sin_h, rows):  # noqa: ANN001, ANN202
-    """The array engine's rows of `_object_rows` (velocity = speed * (cos, sin) of the heading)."""
+    """id, x, y, vx, vy, heading, length, width of the live rows (velocity = speed * (cos, sin) of
+    the heading)."""
     for r in range(live.shape[0]):
         row = live[r]
         v = f[row, F_SPEED]
         rows[r, 0], rows[r, 1], rows[r, 2] = float(i[row, I_VID]), f[row, F_X], f[row, F_Y]
         rows[r, 3], rows[r, 4], rows[r, 5] = v * cos_h[r], v * sin_h[r], f[row, F_HEADING]
         rows[r, 6], rows[r, 7] = f[row, F_LENGTH], f[row, F_WIDTH]
-
-
-def _object_rows(vehicles: list) -> np.ndarray:
-    """id, x, y, vx, vy, heading, length, width of highway-env vehicles."""
-    n = len(vehicles)
-    return np.fromiter(
-        chain.from_iterable(
-            (
-                getattr(v, "vehicle_id", -1),
-                v.position[0],
-                v.position[1],
-                v.speed * math.cos(v.heading),
-                v.speed * math.sin(v.heading),
-                v.heading,
-                v.LENGTH,
-                v.WIDTH,
-            )
-            for v in vehicles
-        ),
-        dtype=np.float64,
-        count=8 * n,
-    ).reshape(n, 8)
 
 
 def no_warnings() -> dict:

@@ -8,7 +8,7 @@ from highway_env.road.lane import AbstractLane
 from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.array_road import ArrayRoad
-from roguesim.envs.fast_road import FastStraightLane
+from roguesim.envs.lanes import FastStraightLane
 from roguesim.envs.traffic_arrays import F_HEADING, F_SPEED, F_X, F_Y, gather
 
 # Features this path computes; any other feature falls back to the stock (pandas) path.

@@ -60,12 +60,10 @@ import math
 import os
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from itertools import chain
 from typing import Any
 
 import numpy as np
 
-from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.traffic_arrays import (
     F_HEADING,
@@ -241,16 +239,13 @@ def road_kinematics(env: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.nd
 
 def _kinematics_rows(env: Any) -> tuple[np.ndarray, np.ndarray]:
     """x, y, vx, lane, id, is_rogue of every vehicle (n, 6) and the rows of the rogue ones."""
-    if isinstance(env.road, ArrayRoad):
-        t = env.road.traffic
-        live = t.alive_rows()
-        # NumPy's cos, as the snapshot computes vx; the table is read by one compiled pass.
-        cos_h = np.cos(t.f[live, F_HEADING])
-        rows, rogue = np.empty((len(live), 6)), np.empty(len(live), np.int64)
-        n_rogue = _compiled_kinematics()(t.f, t.i, live, cos_h, KIND_CODE["normal"], rows, rogue)
-        return rows, rogue[:n_rogue]
-    rows = _object_rows(env.road.vehicles)
-    return rows, np.flatnonzero(rows[:, 5])
+    t = env.road.traffic
+    live = t.alive_rows()
+    # NumPy's cos, as the snapshot computes vx; the table is read by one compiled pass.
+    cos_h = np.cos(t.f[live, F_HEADING])
+    rows, rogue = np.empty((len(live), 6)), np.empty(len(live), np.int64)
+    n_rogue = _compiled_kinematics()(t.f, t.i, live, cos_h, KIND_CODE["normal"], rows, rogue)
+    return rows, rogue[:n_rogue]
 
 
 @functools.cache
@@ -263,8 +258,8 @@ def _compiled_kinematics() -> Callable:
 
 
 def _kinematics_kernel(f, i, live, cos_h, normal, rows, rogue):  # noqa: ANN001, ANN202
-    """The array engine's rows of `_object_rows` (vx = speed * cos(heading), ids and lanes as
-    floats, as np.stack made them) and the rogue rows (not "normal", not the ego row 0)."""
+    """x, y, vx, lane, id, is_rogue of the live rows (vx = speed * cos(heading), ids and lanes as
+    floats) and the rogue rows (not "normal", not the ego row 0)."""
     n_rogue = 0
     for r in range(live.shape[0]):
         row = live[r]
@@ -277,26 +272,6 @@ def _kinematics_kernel(f, i, live, cos_h, normal, rows, rogue):  # noqa: ANN001,
             rogue[n_rogue] = r
             n_rogue += 1
     return n_rogue
-
-
-def _object_rows(vehicles: list) -> np.ndarray:
-    """x, y, vx, lane, id, is_rogue of highway-env vehicles."""
-    n = len(vehicles)
-    return np.fromiter(
-        chain.from_iterable(
-            (
-                v.position[0],
-                v.position[1],
-                v.speed * math.cos(v.heading),
-                v.lane_index[2] if v.lane_index else -1,
-                getattr(v, "vehicle_id", -1),
-                getattr(v, "is_rogue", False),
-            )
-            for v in vehicles
-        ),
-        dtype=np.float64,
-        count=6 * n,
-    ).reshape(n, 6)
 
 
 class OnlinePredictor:

@@ -12,13 +12,13 @@ import numpy as np
 from highway_env.envs.common.action import Action
 from highway_env.envs.common.observation import KinematicObservation
 from highway_env.envs.highway_env import HighwayEnv
-from highway_env.road.road import Road, RoadNetwork
 from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.array_road import ArrayRoad, driver_row
 from roguesim.envs.config import (
     SLOT_LENGTH,
     VEHICLE_CLASSES,
+    VehicleClass,
     check_keys,
     merge_nested,
     scenario_defaults,
@@ -28,7 +28,7 @@ from roguesim.envs.conflict_warnings import as_records, conflict_warnings, no_wa
 from roguesim.envs.drivers import HEAVY_MAX_SPEED, is_heavy
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.fast_observation import FastKinematicObservation
-from roguesim.envs.fast_road import FastRoad, fast_straight_road_network
+from roguesim.envs.lanes import fast_straight_road_network
 from roguesim.envs.online import OnlinePredictor, configured_predictor, default_prediction_config
 from roguesim.envs.overlay import render_rgb_array
 from roguesim.envs.traffic_arrays import (
@@ -42,7 +42,6 @@ from roguesim.envs.traffic_arrays import (
     RoadGeometry,
     gather,
 )
-from roguesim.envs.vehicles import apply_class, label, vehicle_classes
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
 _DROPPED_KEYS = ("vehicles_count", "ego_spacing", "vehicles_density", "other_vehicles_type")
@@ -101,6 +100,25 @@ def apportion(weights: Mapping[str, float], total: int) -> list[str]:
     for i in order[: total - sum(counts)]:
         counts[i] += 1
     return [n for n, c in zip(names, counts) for _ in range(c)]
+
+
+def _apply_class(vehicle: Vehicle, vclass: VehicleClass) -> None:
+    """Give a highway-env vehicle a class's body size and IDM accelerations (instance attributes)."""
+    vehicle.LENGTH = vclass.length
+    vehicle.WIDTH = vclass.width
+    vehicle.diagonal = np.sqrt(vehicle.LENGTH**2 + vehicle.WIDTH**2)  # as RoadObject.__init__ does
+    vehicle.ACC_MAX = vclass.acc_max
+    vehicle.COMFORT_ACC_MAX = vclass.comfort_acc_max
+    vehicle.COMFORT_ACC_MIN = vclass.comfort_acc_min
+    vehicle.MIN_SPEED = 0.0  # no reversing on a highway
+
+
+def _label(vehicle: Vehicle, vehicle_id: int, behaviour: str, is_rogue: bool, vehicle_class: str) -> None:
+    """Attach the scenario's per-vehicle labels."""
+    vehicle.vehicle_id = vehicle_id
+    vehicle.vehicle_class = vehicle_class
+    vehicle.is_rogue = is_rogue
+    vehicle.behaviour = behaviour
 
 
 class RogueHighwayEnv(HighwayEnv):
@@ -168,35 +186,18 @@ class RogueHighwayEnv(HighwayEnv):
     def _ego_x0(self) -> float:
         return self.config["traffic_length"] / 2 + self.config["recycle_margin"] + 50.0
 
-    @property
-    def arrays_engine(self) -> bool:
-        """Whether the traffic runs on the array engine (envs.array_road)."""
-        return self.config["engine"] == "arrays"
-
     def _create_road(self) -> None:
-        """A straight road of `lanes_count` lanes at `speed_limit` (array engine, fast or stock classes)."""
-        fast = self.config["fast"] or self.arrays_engine
-        build = fast_straight_road_network if fast else RoadNetwork.straight_road_network
-        network = build(
+        """A straight road of `lanes_count` lanes at `speed_limit`, its traffic on arrays."""
+        network = fast_straight_road_network(
             self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"]
         )
-        kwargs = dict(
+        self.road = ArrayRoad(
             network=network,
             np_random=self.np_random,
             record_history=self.config["show_trajectories"],
-            neighbour_vehicles_connected_lanes=self.config["neighbour_vehicles_connected_lanes"],
+            geometry=RoadGeometry(self.config["lanes_count"]),
+            rogue_color=tuple(self.config["rogue"]["color"]),
         )
-        if self.arrays_engine:
-            geometry = RoadGeometry(self.config["lanes_count"])
-            self.road = ArrayRoad(
-                geometry=geometry, rogue_color=tuple(self.config["rogue"]["color"]), **kwargs
-            )
-        else:
-            self.road = (FastRoad if fast else Road)(**kwargs)
-        self.road.rogue_events = []
-
-    def _vehicle_classes(self) -> dict[str, type]:
-        return vehicle_classes(self.config["fast"])
 
     def define_spaces(self) -> None:
         """AbstractEnv.define_spaces; the fast scenario observes Kinematics without pandas."""
@@ -207,7 +208,7 @@ class RogueHighwayEnv(HighwayEnv):
             # ("Unknown observation type") or TypeError (unexpected keyword): name the key.
             key = "action" if "action" in str(exc).lower() else "observation"
             raise ConfigError(f"config key {key!r} = {self.config[key]!r}: {exc}") from None
-        if self.config["fast"] and type(self.observation_type) is KinematicObservation:
+        if type(self.observation_type) is KinematicObservation:
             self.observation_type = FastKinematicObservation(self, **self.config["observation"])
 
     def _create_vehicles(self) -> None:
@@ -242,8 +243,7 @@ class RogueHighwayEnv(HighwayEnv):
         lane_id, x = slots_xy[ego_slot]
         self.controlled_vehicles = [self._make_ego(lane_id, x)]
         self.road.vehicles = list(self.controlled_vehicles)
-        if self.arrays_engine:
-            self._setup_ego_row(lane_id, x)
+        self._setup_ego_row(lane_id, x)
         placed = []
         for slot, kind in zip(slots, kinds):
             lane_id, x = slots_xy[slot]
@@ -253,13 +253,10 @@ class RogueHighwayEnv(HighwayEnv):
             placed.append([x, lane_id, kind, self._draw_class(heavy=kind not in _LIGHT_ONLY)])
         placed.sort(key=lambda p: p[0])
         self._keep_heavy_right(placed)
-        vehicles = []
         for x, lane_id, kind, vclass in placed:
             target = self._draw_target_speed(vclass)
             speed = min(target, cfg["speed_limit"]) * rng.uniform(0.85, 1.0)
-            vehicles.append(self._make_vehicle(kind, vclass, lane_id, x, speed, target))
-        if not self.arrays_engine:
-            self.road.vehicles.extend(vehicles)
+            self._make_vehicle(kind, vclass, lane_id, x, speed, target)
         self._cap_start_speeds()
 
     def _keep_heavy_right(self, placed: list[list]) -> None:
@@ -281,26 +278,17 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _cap_start_speeds(self) -> None:
         """Slow every vehicle down to a front-to-front time headway of at least _START_HEADWAY to its
-        leader in the same lane (capped_start_speeds on either engine)."""
-        if self.arrays_engine:
-            t = self.road.traffic
-            rows = t.alive_rows()
-            f = t.f
-            f[rows, F_SPEED] = capped_start_speeds(
-                f[rows, F_X], t.i[rows, I_LANE], f[rows, F_LENGTH], f[rows, F_SPEED]
-            )
-            if self.road.ego_external:
-                self.vehicle.speed = float(f[0, F_SPEED])
-            else:
-                self.road.sync_ego()
-            return
-        vehicles = self.road.vehicles
-        x, lane, length, speed = (
-            np.array(column, dtype=np.float64)
-            for column in zip(*((v.position[0], v.lane_index[2], v.LENGTH, v.speed) for v in vehicles))
+        leader in the same lane (capped_start_speeds)."""
+        t = self.road.traffic
+        rows = t.alive_rows()
+        f = t.f
+        f[rows, F_SPEED] = capped_start_speeds(
+            f[rows, F_X], t.i[rows, I_LANE], f[rows, F_LENGTH], f[rows, F_SPEED]
         )
-        for v, capped in zip(vehicles, capped_start_speeds(x, lane, length, speed).tolist()):
-            v.speed = capped
+        if self.road.ego_external:
+            self.vehicle.speed = float(f[0, F_SPEED])
+        else:
+            self.road.sync_ego()
 
     def _draw_class(self, heavy: bool = True) -> str:
         names, cdf = _class_cdf(tuple(self.config["vehicle_mix"].items()), heavy)
@@ -322,27 +310,17 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _make_ego(self, lane_id: int, x: float) -> Vehicle:
         lane = self.road.network.get_lane(("0", "1", lane_id))
-        if self.config["ego_autopilot"] and self.arrays_engine:
+        if self.config["ego_autopilot"]:
             # Driven by the kernels like any other car; this object only mirrors row 0.
             ego = Vehicle(self.road, lane.position(x, 0), lane.heading_at(x), 25.0)
-            apply_class(ego, VEHICLE_CLASSES["car"])
-        elif self.config["ego_autopilot"]:
-            ego = self._vehicle_classes()["normal"](
-                self.road,
-                lane.position(x, 0),
-                lane.heading_at(x),
-                25.0,
-                target_speed=self._draw_target_speed("car"),
-            )
-            apply_class(ego, VEHICLE_CLASSES["car"])
-            ego.setup_driver(self._driver_rng(), VEHICLE_CLASSES["car"])
+            _apply_class(ego, VEHICLE_CLASSES["car"])
         else:
             ego = self.action_type.vehicle_class(self.road, lane.position(x, 0), lane.heading_at(x), 25.0)
-        label(ego, 0, "ego", False, "car")
+        _label(ego, 0, "ego", False, "car")
         return ego
 
     def _setup_ego_row(self, lane_id: int, x: float) -> None:
-        """Row 0 of the array engine: the autopilot ego's driver, or a mirror of the highway-env ego."""
+        """Row 0 of the tables: the autopilot ego's driver, or a mirror of the highway-env ego."""
         ego = self.vehicle
         if self.config["ego_autopilot"]:
             target = self._draw_target_speed("car")
@@ -374,28 +352,14 @@ class RogueHighwayEnv(HighwayEnv):
         speed: float,
         target: float,
         row: int | None = None,
-    ) -> Vehicle | int:
-        """A new labelled vehicle with a fresh vehicle_id; rogue parameters drawn from its own RNG stream
-        (the array engine: written into a row, whose index is returned)."""
-        if self.arrays_engine:
-            vid = self._next_vehicle_id
-            self._next_vehicle_id += 1
-            rng = self._driver_rng()
-            params = self._driver_params(kind, vclass, target, rng)
-            return self.road.add_vehicle(vid, kind, vclass, lane_id, x, speed, params, rng=rng, row=row)
-        lane = self.road.network.get_lane(("0", "1", lane_id))
-        v = self._vehicle_classes()[kind](
-            self.road, lane.position(x, 0), lane.heading_at(x), speed, target_speed=target
-        )
-        apply_class(v, VEHICLE_CLASSES[vclass])
-        label(v, self._next_vehicle_id, kind, kind != "normal", vclass)
+    ) -> int:
+        """A new vehicle with a fresh vehicle_id written into a row (returned); its driver's and rogue
+        parameters drawn from its own RNG stream."""
+        vid = self._next_vehicle_id
         self._next_vehicle_id += 1
         rng = self._driver_rng()
-        v.setup_driver(rng, VEHICLE_CLASSES[vclass])
-        if kind != "normal":
-            v.setup_rogue(rng, self.config["rogue"], self.config["speed_limit"])
-            v.color = tuple(self.config["rogue"]["color"])
-        return v
+        params = self._driver_params(kind, vclass, target, rng)
+        return self.road.add_vehicle(vid, kind, vclass, lane_id, x, speed, params, rng=rng, row=row)
 
     # ----- simulation ------------------------------------------------------------------------------
 
@@ -423,33 +387,19 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _record_collisions(self) -> None:
         """Append a record for every vehicle whose crashed flag went up during the last tick."""
-        if self.arrays_engine:
-            t = self.road.traffic
-            if not t.i[:, I_CRASHED].any():
-                return
-            rows = t.alive_rows()
-            classes, behaviours = t.labels(rows)
-            self._add_crash_records(
-                t.i[rows, I_VID],
-                classes,
-                behaviours,
-                [b not in ("normal", "ego") for b in behaviours],
-                gather(t.f, rows, (F_X, F_Y)),
-                t.f[rows, F_SPEED],
-                t.i[rows, I_CRASHED] == 1,
-            )
+        t = self.road.traffic
+        if not t.i[:, I_CRASHED].any():
             return
-        vehicles = self.road.vehicles
-        if not any(v.crashed for v in vehicles):
-            return
+        rows = t.alive_rows()
+        classes, behaviours = t.labels(rows)
         self._add_crash_records(
-            np.array([v.vehicle_id for v in vehicles]),
-            [v.vehicle_class for v in vehicles],
-            [v.behaviour for v in vehicles],
-            [v.is_rogue for v in vehicles],
-            np.array([v.position for v in vehicles], dtype=np.float64),
-            np.array([v.speed for v in vehicles], dtype=np.float64),
-            np.array([v.crashed for v in vehicles]),
+            t.i[rows, I_VID],
+            classes,
+            behaviours,
+            [b not in ("normal", "ego") for b in behaviours],
+            gather(t.f, rows, (F_X, F_Y)),
+            t.f[rows, F_SPEED],
+            t.i[rows, I_CRASHED] == 1,
         )
 
     def _add_crash_records(
@@ -478,8 +428,16 @@ class RogueHighwayEnv(HighwayEnv):
             self.collisions.append(record)
             self._step_collisions.append(record)
 
-    def _recycle_rows(self) -> None:
-        """_recycle on the array engine: a recycled vehicle takes the row of the one it replaces."""
+    def _recycle(self) -> None:
+        """Every 0.25 s: replace vehicles beyond the traffic stretch, and wrecks due for clearing, by
+        new ones entering at its other end; a recycled vehicle takes the row of the one it replaces.
+
+        Without clearing, wrecks inside the traffic stretch stay forever: once they block every lane
+        ahead of the ego, the ego stops and nothing ever leaves the stretch again (gridlock).
+        """
+        every = max(1, self.config["simulation_frequency"] // 4)
+        if self.steps % every:
+            return
         cfg, road = self.config, self.road
         t = road.traffic
         ego_x = float(t.f[0, F_X])
@@ -506,50 +464,6 @@ class RogueHighwayEnv(HighwayEnv):
             self._crash_times.pop(old_vid, None)
             _, table = road.rows_table()
 
-    def _recycle(self) -> None:
-        """Every 0.25 s: replace vehicles beyond the traffic stretch by new ones entering at its other end."""
-        every = max(1, self.config["simulation_frequency"] // 4)
-        if self.steps % every:
-            return
-        if self.arrays_engine:
-            self._recycle_rows()
-            return
-        cfg = self.config
-        ego = self.vehicle
-        ego_x = float(ego.position[0])
-        limit = cfg["traffic_length"] / 2 + cfg["recycle_margin"]
-        vehicles = self.road.vehicles
-        dx = np.fromiter((v.position[0] for v in vehicles), dtype=np.float64, count=len(vehicles)) - ego_x
-        leaving = [vehicles[i] for i in np.flatnonzero(np.abs(dx) > limit) if vehicles[i] is not ego]
-        leaving += self._wrecks_to_clear(set(map(id, leaving)))
-        if not leaving:
-            return
-        table = self._lane_table()
-        removed = set()
-        for old in leaving:
-            entry = self._entry(table, float(old.position[0]), ego_x, old.LENGTH, old.vehicle_class)
-            if entry is None:
-                continue  # no room at the entry now: try again later
-            new = self._make_vehicle(old.behaviour, old.vehicle_class, *entry)
-            self.road.vehicles.append(new)
-            removed.add(id(old))
-            self._crash_times.pop(old.vehicle_id, None)
-            table = self._lane_table()
-        if removed:
-            self.road.vehicles = [v for v in self.road.vehicles if id(v) not in removed]
-
-    def _wrecks_to_clear(self, skip: set[int]) -> list[Vehicle]:
-        """Crashed vehicles (not the ego) that have stood longer than `wreck_clear_time`.
-
-        Without this, wrecks inside the traffic stretch stay forever: once they block every lane
-        ahead of the ego, the ego stops and nothing ever leaves the stretch again (gridlock).
-        """
-        return [
-            v
-            for v in self.road.vehicles
-            if v.crashed and v is not self.vehicle and id(v) not in skip and self._wreck_due(v.vehicle_id)
-        ]
-
     def _wreck_due(self, vehicle_id: int) -> bool:
         """Whether the wreck `vehicle_id` has stood longer than `wreck_clear_time` (None: never)."""
         clear_after = self.config["wreck_clear_time"]
@@ -571,21 +485,6 @@ class RogueHighwayEnv(HighwayEnv):
         target = self._draw_target_speed(vclass)
         speed = target if speed is None else min(speed, target)
         return lane_id, x, min(speed, room_ahead / _START_HEADWAY), target  # front-to-front room
-
-    def _lane_table(self) -> np.ndarray:
-        """Rows of x, lane id, target lane id, length, speed, crashed for every vehicle."""
-        rows = [
-            (
-                v.position[0],
-                v.lane_index[2],
-                getattr(v, "target_lane_index", v.lane_index)[2],
-                v.LENGTH,
-                v.speed,
-                v.crashed,
-            )
-            for v in self.road.vehicles
-        ]
-        return np.array(rows, dtype=np.float64).reshape(len(rows), 6)
 
     def _spawn_spot(
         self, table: np.ndarray, x: float, length: float, heavy: bool

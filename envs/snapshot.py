@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from itertools import chain
 
 import numpy as np
 
@@ -133,55 +132,7 @@ def row_fields(
     }
 
 
-def _strings(values: list[str]) -> np.ndarray:
-    return np.array(values) if values else np.zeros(0, dtype=str)
-
-
 def traffic_snapshot(env) -> TrafficSnapshot:
     """Snapshot every vehicle of `env` (wrapped or not); leader/follower by lane id and x."""
     base = env.unwrapped
-    if isinstance(base.road, ArrayRoad):
-        return TrafficSnapshot(time=float(base.time), **row_fields(*gather_rows(base.road)))
-    vehicles = base.road.vehicles
-    n = len(vehicles)
-    pos = np.array([v.position for v in vehicles], dtype=np.float64).reshape(n, 2)
-    x, y = pos[:, 0].copy(), pos[:, 1].copy()
-    table = [
-        (
-            v.heading,
-            v.speed,
-            v.action["acceleration"],
-            v.LENGTH,
-            v.WIDTH,
-            getattr(v, "vehicle_id", -1),
-            v.lane_index[2] if v.lane_index else -1,
-            getattr(v, "is_rogue", False),
-            v.crashed,
-        )
-        for v in vehicles
-    ]
-    rows = np.fromiter(chain.from_iterable(table), dtype=np.float64, count=9 * n).reshape(n, 9)
-    heading, speed, accel, length, width = (rows[:, k].copy() for k in range(5))
-    ids, lane = rows[:, 5].astype(np.int64), rows[:, 6].astype(np.int64)
-    is_rogue, crashed = rows[:, 7] != 0, rows[:, 8] != 0
-    leader, follower = _neighbour_ids(ids, x, lane)
-    return TrafficSnapshot(
-        time=float(base.time),
-        vehicle_id=ids,
-        x=x,
-        y=y,
-        vx=speed * np.cos(heading),
-        vy=speed * np.sin(heading),
-        heading=heading,
-        speed=speed,
-        acceleration=accel,
-        lane=lane,
-        length=length,
-        width=width,
-        vehicle_class=_strings([getattr(v, "vehicle_class", "") for v in vehicles]),
-        is_rogue=is_rogue,
-        behaviour=_strings([getattr(v, "behaviour", "") for v in vehicles]),
-        crashed=crashed,
-        leader_id=leader,
-        follower_id=follower,
-    )
+    return TrafficSnapshot(time=float(base.time), **row_fields(*gather_rows(base.road)))

@@ -2,7 +2,7 @@
 
 Row 0 is the ego. Columns are named by the module constants below (`F_*` index the float table,
 `I_*` the int table); the compiled kernels (`envs.traffic_kernels`) and the NumPy reference
-(`envs.traffic_reference`) read and write the same layout, so it is defined here once.
+(`tests/traffic_oracle.py`, the test oracle) read and write the same layout, so it is defined here once.
 Rows are reused: a recycled vehicle takes the row of the one it replaces (with a new vehicle_id).
 """
 

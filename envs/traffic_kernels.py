@@ -1,6 +1,6 @@
 """Compiled (numba) kernels of one traffic tick on `envs.traffic_arrays` tables: decide, move, collide.
 
-The driving is `envs.drivers.HumanDriver` and the rogue behaviours of `envs.vehicles`, row by row:
+The driving of every row (its parameters drawn by `envs.drivers`), the only implementation of it:
 - `decide`: every row's lane-change decision (MOBIL with keep-right bias, cut-ins), steering
   (minimum-jerk lane changes, lane-keeping wander, zig-zag) and IIDM acceleration with the
   emergency layer. Every row decides on the state at the start of the tick (others' targets and
@@ -13,7 +13,7 @@ Neighbours are those of highway-env's `Road.neighbour_vehicles`: a vehicle belon
 centre is within half a lane width + 1 m of it; the leader is the nearest member at or ahead of the
 asker's x, the follower the nearest member strictly behind (ties as highway-env breaks them: the
 leader is the last of equal x in road order, i.e. the highest row, the follower the first).
-`envs.traffic_reference` computes the same tick with NumPy arrays, for tests.
+`tests/traffic_oracle.py` computes the same tick with NumPy arrays: the oracle the tests hold these to.
 """
 
 from __future__ import annotations

@@ -317,15 +317,12 @@ class _EpisodeSummary:
 
 
 class _Frames:
-    """The frames of the chunk being filled: the array engine's raw rows, turned into columns a
-    whole chunk at a time (envs.snapshot.row_fields), or one traffic snapshot per frame."""
+    """The frames of the chunk being filled: the road's raw rows, turned into columns a whole chunk
+    at a time (envs.snapshot.row_fields), or (road None) one traffic snapshot per frame."""
 
     def __init__(self, env: Any) -> None:
-        from roguesim.envs.array_road import ArrayRoad
-
-        road = env.unwrapped.road
         self.env = env
-        self.road = road if isinstance(road, ArrayRoad) else None
+        self.road = env.unwrapped.road
         self.items: list = []
 
     def __len__(self) -> int:

@@ -14,7 +14,7 @@ from roguesim.envs.array_road import ArrayRoad, VehicleView
 from roguesim.envs.traffic_arrays import F_SPEED, F_X, F_Y, I_CRASHED, I_LANE, I_TARGET, I_VID
 from roguesim.envs.traffic_kernels import lane_members, neighbours
 
-BASE = {"engine": "arrays", "prediction": False, "duration": 1000}
+BASE = {"prediction": False, "duration": 1000}
 
 
 def make(**config) -> envs.RogueHighwayEnv:
@@ -30,10 +30,15 @@ def positions_after(seed: int, steps: int, **config) -> np.ndarray:
     return np.column_stack([s.vehicle_id, s.x, s.y, s.speed])
 
 
-def test_arrays_is_the_default_engine():
+def test_the_array_engine_is_the_only_engine():
     env = envs.RogueHighwayEnv()
-    assert env.config["engine"] == "arrays"
+    assert "engine" not in env.config and "fast" not in env.config
     assert isinstance(env.road, ArrayRoad)
+    for key, value in (("engine", "objects"), ("engine", "arrays"), ("fast", False)):
+        with pytest.raises(envs.ConfigError) as err:
+            envs.RogueHighwayEnv(config={key: value})
+        assert str(err.value).startswith(f"config key {key!r} is gone: the array engine")
+        assert "\n" not in str(err.value)
 
 
 def test_gymnasium_env_checker_passes():
@@ -137,8 +142,9 @@ def test_a_vehicle_driven_into_the_ego_crashes_it_and_ends_the_episode():
     assert {r["vehicle_id"] for r in info["collisions"]} >= {0, int(t.i[row, I_VID])}
 
 
-def test_wrecks_are_towed_after_wreck_clear_time():
-    env = make(ego_autopilot=True, terminate_on_ego_crash=False, wreck_clear_time=2.0)
+@pytest.mark.parametrize("clear_after", [2.0, None])
+def test_wrecks_are_towed_after_wreck_clear_time(clear_after):
+    env = make(ego_autopilot=True, terminate_on_ego_crash=False, wreck_clear_time=clear_after)
     env.reset(seed=0)
     t = env.road.traffic
     a, b = (int(r) for r in t.alive_rows()[1:3])
@@ -148,8 +154,10 @@ def test_wrecks_are_towed_after_wreck_clear_time():
     assert t.i[a, I_CRASHED] and t.i[b, I_CRASHED]
     for _ in range(3 * 20):
         env.step(1)
-    assert not wrecked & set(t.i[t.alive_rows(), I_VID].tolist())
-    assert len(t.alive_rows()) == 101
+    on_road = set(t.i[t.alive_rows(), I_VID].tolist())
+    assert wrecked <= on_road if clear_after is None else not wrecked & on_road
+    assert len(t.alive_rows()) == 101  # replaced: the count stays
+    assert wrecked <= {r["vehicle_id"] for r in env.collisions}
 
 
 def test_views_are_snapshots_of_the_rows():
@@ -229,7 +237,7 @@ def test_rgb_array_frames_draw_the_traffic():
 
 
 def test_online_predictions_run_on_the_arrays():
-    env = envs.RogueHighwayEnv(config={"engine": "arrays", "ego_autopilot": True, "duration": 1000})
+    env = envs.RogueHighwayEnv(config={"ego_autopilot": True, "duration": 1000})
     env.reset(seed=0)
     for _ in range(80):
         _, _, _, _, info = env.step(1)

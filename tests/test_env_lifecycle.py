@@ -13,7 +13,6 @@ import numpy as np
 import pytest
 
 from roguesim import envs
-from roguesim.envs import vehicles
 
 SMALL = {"prediction": False, "normal_vehicles_count": 10, "rogue_vehicles_count": 4, "traffic_length": 300.0}
 
@@ -75,16 +74,6 @@ def test_close_twice_and_step_after_reset_again():
     env.close()
     env.reset(seed=0)
     env.step(1)
-
-
-def test_vehicle_classes_are_named_module_level_classes_that_pickle_by_name():
-    for fast in (True, False):
-        for behaviour, cls in vehicles.vehicle_classes(fast).items():
-            assert getattr(vehicles, cls.__name__) is cls  # grep-able: defined literally in vehicles.py
-            assert cls.__qualname__ == cls.__name__ and cls.__module__ == vehicles.__name__
-            assert pickle.loads(pickle.dumps(cls)) is cls
-            assert cls.behaviour == behaviour
-            assert cls.__name__.startswith("Fast") == fast
 
 
 def test_spawned_async_vector_env_with_the_module_prefixed_id(tmp_path):

@@ -44,7 +44,6 @@ def test_default_config_keys():
         "simulation_frequency": 20,
         "policy_frequency": 20,
         "ego_autopilot": False,
-        "fast": True,
     }
     assert {k: config[k] for k in expected} == expected
     assert set(config["rogue"]) >= {"behaviours", "zigzag", "cutin", "speeding", "tailgating", "color"}
@@ -56,10 +55,9 @@ def test_check_env_passes():
     check_env(make().unwrapped, skip_render_check=True)
 
 
-@pytest.mark.parametrize("engine, fast", [("arrays", True), ("objects", True), ("objects", False)])
-def test_reset_with_seed_is_deterministic(engine, fast):
+def test_reset_with_seed_is_deterministic():
     def run(seed):
-        env = make(engine=engine, fast=fast, ego_autopilot=True)
+        env = make(ego_autopilot=True)
         env.reset(seed=seed)
         for _ in range(30):
             env.step(1)

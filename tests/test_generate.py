@@ -358,15 +358,12 @@ def test_episodes_stream_to_disk_in_chunks_with_the_same_rows(tmp_path, monkeypa
     assert in_memory.metadata == dataset.metadata_path(tmp_path / "d", 0).read_bytes()
 
 
-@pytest.mark.parametrize("engine", ["arrays", "objects"])
-def test_array_rows_and_snapshots_log_the_same_bytes(tmp_path, monkeypatch, engine):
-    """The array engine's frames are logged as raw rows converted a chunk at a time; forcing the
-    per-frame traffic snapshot instead gives the same files (and the object engine logs snapshots)."""
+def test_array_rows_and_snapshots_log_the_same_bytes(tmp_path, monkeypatch):
+    """Frames are logged as raw rows converted a chunk at a time; forcing the per-frame traffic
+    snapshot instead gives the same files."""
     import roguesim.generate as gen
 
-    settings = GenerateSettings(
-        episodes=2, duration=3.0, rogues=6, normals=20, seed=3, env_config={"engine": engine}
-    )
+    settings = GenerateSettings(episodes=2, duration=3.0, rogues=6, normals=20, seed=3)
     generate_dataset(tmp_path / "rows", settings, progress=False)
     init = gen._Frames.__init__
 

@@ -71,9 +71,9 @@ def message(env_id: str, config: dict) -> str:
         ({"simulation_frequence": 20}, ("'simulation_frequence'", "did you mean 'simulation_frequency'")),
         ({"prediction": {"horizn": 5.0}}, ("'prediction.horizn'", "did you mean 'prediction.horizon'")),
         ({"vehicle_mix": {"lorry": 1.0}}, ("'vehicle_mix.lorry'",)),
-        # the traffic engine
-        ({"engine": "sumo"}, ("'engine' = 'sumo'", "'arrays', 'objects'")),
-        ({"fast": False}, ("'fast' = False", "engine 'objects' only")),
+        # retired keys: one line saying the array engine is the only engine
+        ({"engine": "objects"}, ("config key 'engine' is gone", "the array engine")),
+        ({"fast": False}, ("config key 'fast' is gone", "the array engine", "highway-v0")),
         # a value where a mapping belongs; unknown highway-env types
         ({"rogue": {"zigzag": "fast"}}, ("'rogue.zigzag' = 'fast'", "mapping")),
         ({"rogue": ["zigzag"]}, ("'rogue'",)),

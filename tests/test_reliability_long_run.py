@@ -7,7 +7,6 @@ the README, "Errors and guarantees"); here only what a unit test can afford to w
 from __future__ import annotations
 
 import numpy as np
-import pytest
 
 from roguesim import envs
 
@@ -30,39 +29,4 @@ def test_traffic_still_flows_after_two_and_a_half_minutes():
     assert env._next_vehicle_id > created, "no vehicle was recycled in the last 30 s"
     slow = np.mean([v.speed < 1.0 for v in env.road.vehicles])
     assert slow <= 0.03, f"{slow:.0%} of the vehicles are standing"
-    env.close()
-
-
-@pytest.mark.parametrize("clear_after", [1.0, None])
-def test_wrecks_are_towed_after_wreck_clear_time(clear_after):
-    # The object engine (tests/test_env_arrays.py has the array engine's version).
-    env = envs.RogueHighwayEnv(
-        config={
-            "engine": "objects",
-            "ego_autopilot": True,
-            "terminate_on_ego_crash": False,
-            "normal_vehicles_count": 10,
-            "rogue_vehicles_count": 2,
-            "wreck_clear_time": clear_after,
-            "prediction": False,
-        }
-    )
-    env.reset(seed=1)
-    # The vehicle nearest the ego, so that recycling by distance cannot be what removes it.
-    wreck = min(
-        (v for v in env.road.vehicles if v is not env.vehicle),
-        key=lambda v: abs(v.position[0] - env.vehicle.position[0]),
-    )
-    wreck.crashed = True
-    env.step(1)
-    assert wreck.vehicle_id in env._crash_times
-    for _ in range(30):  # 1.5 s
-        env.step(1)
-    on_road = {v.vehicle_id for v in env.road.vehicles}
-    if clear_after is None:
-        assert wreck.vehicle_id in on_road
-    else:
-        assert wreck.vehicle_id not in on_road and wreck.vehicle_id not in env._crash_times
-        assert len(env.road.vehicles) == 13  # replaced: the count stays
-    assert [r["vehicle_id"] for r in env.collisions] == [wreck.vehicle_id]
     env.close()

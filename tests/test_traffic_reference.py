@@ -1,4 +1,4 @@
-"""The NumPy reference of one traffic tick (envs.traffic_reference) equals the compiled kernels.
+"""The NumPy oracle of one traffic tick (tests/traffic_oracle.py) equals the compiled kernels.
 
 States come from seeded runs of the scenario on the array engine (a default mix, an external ego,
 cut-in and tailgating rogues, heavy trucks) and from hand-made edits of them that force the rare
@@ -16,11 +16,11 @@ from dataclasses import dataclass
 
 import numpy as np
 import pytest
+import traffic_oracle as reference
 
 from roguesim.envs import RogueHighwayEnv
 from roguesim.envs import traffic_arrays as ta
 from roguesim.envs import traffic_kernels as kernels
-from roguesim.envs import traffic_reference as reference
 from roguesim.envs.traffic_arrays import (
     E_BRAKING,
     E_FOLLOWER,
@@ -122,7 +122,6 @@ def simulate(config: dict, seed: int) -> Scene:
     """Run the scenario on the array engine and keep copies of its tables every EVERY steps."""
     env = RogueHighwayEnv(
         config={
-            "engine": "arrays",
             "ego_autopilot": True,
             "prediction": False,
             "terminate_on_ego_crash": False,

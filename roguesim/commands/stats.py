@@ -38,12 +38,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, metavar="S", help="first episode seed with --episodes")
     p.add_argument("--duration", type=float, default=60.0, metavar="S", help="episode length with --episodes")
     p.add_argument("--rogues-off", action="store_true", help="with --episodes: no rogue vehicles")
-    p.add_argument(
-        "--engine",
-        choices=("arrays", "objects"),
-        default=None,
-        help="with --episodes: the traffic engine (default: the scenario's)",
-    )
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="also draw speeds over time and headway histograms")
     p.set_defaults(func=run)
@@ -246,7 +240,7 @@ def _is_number(text: str) -> bool:
 
 
 def stopping_margins(
-    speeds: tuple[float, ...] = (20.0, 25.0, 30.0), fast: bool = True, engine: str | None = None
+    speeds: tuple[float, ...] = (20.0, 25.0, 30.0),
 ) -> dict:
     """For every (follower class, standing class) pair and arrival speed: the bumper gap [m] at which
     a normal driver comes to rest behind a standing vehicle (negative: it hit it)."""
@@ -260,8 +254,6 @@ def stopping_margins(
             "rogue_vehicles_count": 0,
             "ego_autopilot": True,
             "prediction": False,
-            "fast": fast,
-            **({} if engine is None else {"engine": engine}),
             "lanes_count": 1,
             "duration": 1000,
         }
@@ -282,9 +274,9 @@ def stopping_margins(
 
 def _stop_behind(env, follower: str, standing: str, speed: float) -> float:
     """The bumper gap at which a `follower` arriving at `speed` comes to rest behind a standing
-    `standing` (the ego), on either engine; -1 if either crashed."""
+    `standing` (the ego); -1 if either crashed."""
     env.reset(seed=0)
-    state = (_place_rows if env.arrays_engine else _place_objects)(env, follower, standing, speed)
+    state = _place_rows(env, follower, standing, speed)
     for _ in range(int(60 / env.sim_dt)):
         env.road.act()
         env.road.step(env.sim_dt)
@@ -296,34 +288,9 @@ def _stop_behind(env, follower: str, standing: str, speed: float) -> float:
     return gap
 
 
-def _place_objects(env, follower: str, standing: str, speed: float) -> Callable[[], tuple]:
-    """The object engine's two vehicles placed for _stop_behind; a reader of (centre distance,
-    bumper gap, follower speed, any crash)."""
-    from roguesim.envs.config import VEHICLE_CLASSES
-    from roguesim.envs.vehicles import apply_class
-
-    ego, other = env.road.vehicles
-    lead_x = float(ego.position[0])
-    env.road.vehicles = [ego, other]
-    apply_class(ego, VEHICLE_CLASSES[standing])
-    ego.speed, ego.target_speed = 0.0, 0.0
-    ego.enable_lane_change = False
-    apply_class(other, VEHICLE_CLASSES[follower])
-    other.setup_driver(np.random.default_rng(0), VEHICLE_CLASSES[follower])
-    other.position[:] = (lead_x - 400.0, ego.position[1])
-    other.speed = other.target_speed = speed
-    other.enable_lane_change = False
-
-    def state() -> tuple:
-        distance = ego.position[0] - other.position[0]
-        gap = float(distance - (ego.LENGTH + other.LENGTH) / 2)
-        return distance, gap, other.speed, other.crashed or ego.crashed
-
-    return state
-
-
 def _place_rows(env, follower: str, standing: str, speed: float) -> Callable[[], tuple]:
-    """_place_objects on the array engine: row 0 (the autopilot ego) stands, the other row arrives."""
+    """The two vehicles placed for _stop_behind: row 0 (the autopilot ego) stands, the other row
+    arrives; a reader of (centre distance, bumper gap, follower speed, any crash)."""
     import math
 
     from roguesim.envs.array_road import driver_row
@@ -566,12 +533,10 @@ def plot_report(rep: dict, traj, path: str) -> None:
 
 def desired_speeds(env) -> np.ndarray:
     """Every vehicle's desired speed [m/s] in snapshot order (NaN where a vehicle has none)."""
-    road = env.unwrapped.road
-    if getattr(road, "traffic", None) is not None:  # the array engine
-        from roguesim.envs.traffic_arrays import F_V0
+    from roguesim.envs.traffic_arrays import F_V0
 
-        return road.traffic.f[road.traffic.alive_rows(), F_V0].copy()
-    return np.array([getattr(v, "target_speed", np.nan) for v in road.vehicles], dtype=float)
+    road = env.unwrapped.road
+    return road.traffic.f[road.traffic.alive_rows(), F_V0].copy()
 
 
 def run(args: argparse.Namespace) -> None:
@@ -588,9 +553,8 @@ def run(args: argparse.Namespace) -> None:
             raise RoguesimError(f"--episodes {args.episodes}: expected at least 1")
         if not args.duration > 0:
             raise RoguesimError(f"--duration {args.duration}: expected a positive number of seconds")
-        engine = {} if args.engine is None else {"engine": args.engine}
-        traj, extra = simulate(args.episodes, args.seed, args.duration, rogues=not args.rogues_off, **engine)
-        margins = stopping_margins(**engine)
+        traj, extra = simulate(args.episodes, args.seed, args.duration, rogues=not args.rogues_off)
+        margins = stopping_margins()
         extra["stopping_min_margin"] = min(margins.values())
         title = (
             f"realism report: {args.episodes} simulated episodes x {args.duration:g} s from seed {args.seed}"
