@@ -9,8 +9,11 @@ Everything that reads the whole traffic (observation, prediction, logging) reads
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections import deque
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from highway_env.road.road import LaneIndex, Road
@@ -155,28 +158,159 @@ _CUTIN_COLUMNS = {
 }
 
 
-class VehicleView(IDMVehicle):
-    """A read-only snapshot of one traffic row as a highway-env vehicle (for observations, rendering)."""
+class VehicleGone(RuntimeError):
+    """A VehicleView read after its vehicle left the road (recycled or removed)."""
 
-    def act(self, action: dict | str = None) -> None:
+
+def _live(read: Callable[[VehicleView, int], Any], name: str) -> property:
+    """A read-only attribute of a view, read from its vehicle's row at access time."""
+
+    def get(view: VehicleView) -> Any:
+        return read(view, view.row_now())
+
+    def refuse(view: VehicleView, value: Any) -> None:
+        raise AttributeError(
+            f"VehicleView.{name} is read-only: the traffic tables (road.traffic) are the state"
+        )
+
+    return property(get, refuse, doc=f"The vehicle's {name}, read from its row when asked.")
+
+
+def _float(column: int, name: str) -> property:
+    return _live(lambda v, r: float(v.road.traffic.f[r, column]), name)
+
+
+def _lane(column: int, name: str) -> property:
+    return _live(lambda v, r: (*_SEGMENT, int(v.road.traffic.i[r, column])), name)
+
+
+class VehicleView(IDMVehicle):
+    """One traffic row seen as a highway-env IDMVehicle (for observations, rendering, user code).
+
+    A view is live: every attribute is read from its vehicle's row when it is asked for, so a view
+    kept across steps follows its vehicle; once that vehicle has left the road (recycled: its row
+    now holds another vehicle) reading it raises VehicleGone. Views are read-only (the tables are the
+    state) and cheap: made when first asked for, a road reference and two ints.
+    """
+
+    MIN_SPEED = 0.0
+    hit = False
+    impact = None
+    collidable = solid = check_collisions = True
+    route = None
+    prediction_type = "constant_steering"
+    enable_lane_change = True
+
+    def __init__(self, road: ArrayRoad, row: int) -> None:  # no IDMVehicle.__init__: nothing to copy
+        self.road = road
+        self.row = row
+        self.vehicle_id = int(road.traffic.i[row, I_VID])
+        self.log: list = []
+        self.history: deque = deque(maxlen=Vehicle.HISTORY_SIZE)
+
+    def row_now(self) -> int:
+        """The view's row, checked to still hold its vehicle (VehicleGone otherwise)."""
+        i = self.road.traffic.i
+        row = self.row
+        if row >= i.shape[0] or not i[row, I_ALIVE] or i[row, I_VID] != self.vehicle_id:
+            raise VehicleGone(
+                f"vehicle {self.vehicle_id} has left the road (recycled or removed): its view is stale"
+            )
+        return row
+
+    @property
+    def alive(self) -> bool:
+        """Whether the vehicle is still on the road (its view can be read)."""
+        i = self.road.traffic.i
+        return bool(self.row < i.shape[0] and i[self.row, I_ALIVE] and i[self.row, I_VID] == self.vehicle_id)
+
+    position = _live(lambda v, r: v.road.traffic.f[r, [F_X, F_Y]], "position")
+    heading = _float(F_HEADING, "heading")
+    speed = _float(F_SPEED, "speed")
+    LENGTH = _float(F_LENGTH, "LENGTH")
+    WIDTH = _float(F_WIDTH, "WIDTH")
+    diagonal = _float(F_DIAG, "diagonal")
+    target_speed = _float(F_V0, "target_speed")
+    MAX_SPEED = _float(F_VMAX, "MAX_SPEED")
+    ACC_MAX = _float(F_ACC_MAX, "ACC_MAX")
+    BRAKE_MAX = _float(F_BRAKE_MAX, "BRAKE_MAX")
+    COMFORT_ACC_MAX = _float(F_A, "COMFORT_ACC_MAX")
+    COMFORT_ACC_MIN = _live(lambda v, r: -float(v.road.traffic.f[r, F_B]), "COMFORT_ACC_MIN")
+    TIME_WANTED = _float(F_T, "TIME_WANTED")
+    JAM_DISTANCE = _float(F_S0, "JAM_DISTANCE")
+    POLITENESS = _float(F_POLITE, "POLITENESS")
+    timer = _float(F_TIMER, "timer")
+    lane_index = _lane(I_LANE, "lane_index")
+    target_lane_index = _lane(I_TARGET, "target_lane_index")
+    lane = _live(lambda v, r: v.road.network.get_lane((*_SEGMENT, int(v.road.traffic.i[r, I_LANE]))), "lane")
+    crashed = _live(lambda v, r: bool(v.road.traffic.i[r, I_CRASHED]), "crashed")
+    action = _live(
+        lambda v, r: {
+            "steering": float(v.road.traffic.f[r, F_STEER]),
+            "acceleration": float(v.road.traffic.f[r, F_ACC]),
+        },
+        "action",
+    )
+    vehicle_class = _live(lambda v, r: CLASSES[int(v.road.traffic.i[r, I_VCLASS])], "vehicle_class")
+    behaviour = _live(lambda v, r: KINDS[int(v.road.traffic.i[r, I_KIND])], "behaviour")
+    is_rogue = _live(lambda v, r: KINDS[int(v.road.traffic.i[r, I_KIND])] != "normal", "is_rogue")
+    color = _live(
+        lambda v, r: v.road.rogue_color if v.road.traffic.i[r, I_KIND] != KIND_CODE["normal"] else None,
+        "color",
+    )
+
+    def act(self, action: dict | str | None = None) -> None:
         """Views do not drive: the kernels do."""
 
     def step(self, dt: float) -> None:
         """Views do not move: the kernels do."""
 
+    def __repr__(self) -> str:
+        state = "" if self.alive else ", gone"
+        return f"VehicleView(vehicle_id={self.vehicle_id}, row={self.row}{state})"
+
+
+class _RoadVehicles(list):
+    """The list `ArrayRoad.vehicles` returns: appending a highway-env vehicle puts it on the road
+    beside the traffic (ArrayRoad.add_object), as `road.vehicles.append(v)` does on a stock Road."""
+
+    def __init__(self, road: ArrayRoad, items: list) -> None:
+        super().__init__(items)
+        self._road = road
+
+    def append(self, vehicle: Vehicle) -> None:
+        self._road.add_object(vehicle)
+        super().append(vehicle)
+
+    def extend(self, vehicles: Any) -> None:
+        for v in vehicles:
+            self.append(v)
+
+    def remove(self, vehicle: Vehicle) -> None:
+        self._road.remove_object(vehicle)
+        super().remove(vehicle)
+
 
 class ArrayRoad(Road):
-    """A straight multi-lane Road whose traffic is stepped on arrays; `objects_vehicles` are the
-    highway-env vehicles on it (the ego), row 0 of the tables mirrors the first of them."""
+    """A straight multi-lane Road whose traffic is stepped on arrays.
 
-    def __init__(self, *args, geometry: RoadGeometry, rogue_color: tuple, **kwargs) -> None:
+    `objects_vehicles` are the highway-env vehicles on it: the ego first (row 0), then any a user
+    adds (`add_object`, or `road.vehicles.append`). Each has a row of its own that mirrors it every
+    tick (I_EXTERNAL: the kernels do not drive it), so the traffic follows it, yields to it and
+    collides with it; collision pushes and crash flags are handed back to the object.
+    """
+
+    def __init__(self, *args: Any, geometry: RoadGeometry, rogue_color: tuple, **kwargs: Any) -> None:
         self.traffic = TrafficArrays()
         self.geometry = geometry
         self.rogue_color = rogue_color
         self.rngs: dict[int, np.random.Generator] = {}  # row -> the cut-in rogue's own stream
         self.objects_vehicles: list[Vehicle] = []
+        self.object_rows: dict[int, int] = {}  # id(object) -> its row
         self.ego_external = True  # False: the ego is an autopilot row, its object only mirrors it
         self.rogue_events: list[dict] = []
+        # Ids for user-added vehicles without one (the env sets it to its own id counter).
+        self.new_vehicle_id: Callable[[], int] = itertools.count(10**9).__next__
         self._events = np.zeros((16, N_EVENT))
         self._views: list[Vehicle] | None = None
         self._view_cache: dict[int, VehicleView] = {}
@@ -187,56 +321,90 @@ class ArrayRoad(Road):
 
     @property
     def vehicles(self) -> list[Vehicle]:
-        """The ego, then a view of every traffic row (made when asked, once per tick)."""
+        """The highway-env vehicles (the ego first), then a view of every other traffic row."""
         if self._views is None:
             rows = self.traffic.alive_rows()
-            self._views = list(self.objects_vehicles) + [self.view(int(r)) for r in rows if r != 0]
-        return self._views
+            own = self.object_rows.values()
+            views = [self.view(int(r)) for r in rows if r != 0 and r not in own]
+            self._views = list(self.objects_vehicles) + views
+        return _RoadVehicles(self, self._views)
 
     @vehicles.setter
     def vehicles(self, vehicles: list[Vehicle]) -> None:
-        self.objects_vehicles = [v for v in vehicles if not isinstance(v, VehicleView)]
+        """The highway-env vehicles of the road: the first is the ego (row 0), each other one gets a
+        row of its own (views in the list are skipped: their rows are the traffic)."""
+        objects = [v for v in vehicles if not isinstance(v, VehicleView)]
+        for v in list(self.objects_vehicles[1:]):
+            if all(v is not o for o in objects):
+                self.remove_object(v)
+        if objects:
+            if self.objects_vehicles:
+                self.object_rows.pop(id(self.objects_vehicles[0]), None)
+            self.objects_vehicles[:1] = objects[:1]
+            self.object_rows[id(objects[0])] = 0
+            for v in objects[1:]:
+                if id(v) not in self.object_rows:
+                    self.add_object(v)
         self._views = None
 
+    def add_object(self, vehicle: Vehicle) -> int:
+        """Put a highway-env vehicle on the road beside the traffic (the first one is the ego, row 0);
+        returns its row. It acts and steps as highway-env drives it; the traffic sees it."""
+        if id(vehicle) in self.object_rows:
+            return self.object_rows[id(vehicle)]
+        if not self.objects_vehicles:
+            self.objects_vehicles.append(vehicle)
+            self.object_rows[id(vehicle)] = 0
+            return 0
+        t = self.traffic
+        row = t.free_row()
+        if getattr(vehicle, "vehicle_id", None) is None:
+            vehicle.vehicle_id = self.new_vehicle_id()
+        self._external_row(row, vehicle, int(vehicle.vehicle_id))
+        self.objects_vehicles.append(vehicle)
+        self.object_rows[id(vehicle)] = row
+        self.changed()
+        return row
+
+    def remove_object(self, vehicle: Vehicle) -> None:
+        """Take a user-added highway-env vehicle off the road (the ego stays)."""
+        row = self.object_rows.get(id(vehicle))
+        if not row:
+            return
+        del self.object_rows[id(vehicle)]
+        self.objects_vehicles = [v for v in self.objects_vehicles if v is not vehicle]
+        self.remove_row(row)
+
+    def _external_row(self, row: int, vehicle: Vehicle, vehicle_id: int, brake_max: float = 6.0) -> None:
+        """Row `row` becomes the mirror of `vehicle`, a car-class driver the kernels do not drive."""
+        t = self.traffic
+        t.f[row] = 0.0
+        t.i[row] = 0
+        t.i[row, I_ALIVE], t.i[row, I_VID], t.i[row, I_KIND] = 1, vehicle_id, KIND_CODE["normal"]
+        t.i[row, I_VCLASS] = CLASSES.index("car")
+        t.f[row, F_LENGTH], t.f[row, F_WIDTH] = vehicle.LENGTH, vehicle.WIDTH
+        t.f[row, F_DIAG] = vehicle.diagonal
+        t.i[row, I_EXTERNAL], t.i[row, I_HUMAN] = 1, 0
+        t.f[row, F_BRAKE_MAX] = getattr(vehicle, "BRAKE_MAX", brake_max)
+        self.mirror(vehicle, row)
+
     def view(self, row: int) -> Vehicle:
-        """Row `row` as a highway-env vehicle (the ego object for row 0)."""
+        """Row `row` as a highway-env vehicle: the object itself for a highway-env vehicle's row, else
+        a live VehicleView (one per vehicle, kept while it is on the road)."""
         if row == 0 and self.objects_vehicles:
             return self.objects_vehicles[0]
         cached = self._view_cache.get(row)
-        if cached is not None:
+        if cached is not None and cached.vehicle_id == self.traffic.i[row, I_VID]:
             return cached
-        f, i = self.traffic.f[row], self.traffic.i[row]
-        v = VehicleView.__new__(VehicleView)
-        v.road = self
-        v.position = np.array((f[F_X], f[F_Y]))
-        v.heading, v.speed = float(f[F_HEADING]), float(f[F_SPEED])
-        v.LENGTH, v.WIDTH, v.diagonal = float(f[F_LENGTH]), float(f[F_WIDTH]), float(f[F_DIAG])
-        v.lane_index = (*_SEGMENT, int(i[I_LANE]))
-        v.lane = self.network.get_lane(v.lane_index)
-        v.target_lane_index = (*_SEGMENT, int(i[I_TARGET]))
-        v.target_speed, v.MAX_SPEED, v.MIN_SPEED = float(f[F_V0]), float(f[F_VMAX]), 0.0
-        # The driver's parameters under highway-env's (and envs.drivers') attribute names.
-        v.ACC_MAX, v.BRAKE_MAX = float(f[F_ACC_MAX]), float(f[F_BRAKE_MAX])
-        v.COMFORT_ACC_MAX, v.COMFORT_ACC_MIN = float(f[F_A]), -float(f[F_B])
-        v.TIME_WANTED, v.JAM_DISTANCE, v.POLITENESS = float(f[F_T]), float(f[F_S0]), float(f[F_POLITE])
-        v.action = {"steering": float(f[F_STEER]), "acceleration": float(f[F_ACC])}
-        v.crashed, v.hit, v.impact = bool(i[I_CRASHED]), False, None
-        v.collidable = v.solid = v.check_collisions = True
-        v.log, v.history, v.route, v.prediction_type = (
-            [],
-            deque(maxlen=Vehicle.HISTORY_SIZE),
-            None,
-            "constant_steering",
-        )
-        v.enable_lane_change, v.timer = True, float(f[F_TIMER])
-        v.vehicle_id = int(i[I_VID])
-        v.vehicle_class, v.behaviour = CLASSES[int(i[I_VCLASS])], KINDS[int(i[I_KIND])]
-        v.is_rogue = v.behaviour != "normal"
-        v.color = self.rogue_color if v.is_rogue else None
+        if self.traffic.i[row, I_EXTERNAL]:
+            for v in self.objects_vehicles:
+                if self.object_rows.get(id(v)) == row:
+                    return v
+        v = VehicleView(self, row)
         self._view_cache[row] = v
         return v
 
-    def neighbour_vehicles(self, vehicle: Vehicle, lane_index: LaneIndex = None):
+    def neighbour_vehicles(self, vehicle: Vehicle, lane_index: LaneIndex | None = None) -> tuple:
         """Road.neighbour_vehicles by the kernels' rule (traffic_kernels.neighbours_at), as views."""
         lane_index = lane_index or vehicle.lane_index
         if not lane_index or not 0 <= lane_index[2] < self.geometry.lanes:
@@ -250,13 +418,9 @@ class ArrayRoad(Road):
         return (self.view(int(front)) if front >= 0 else None), (self.view(int(rear)) if rear >= 0 else None)
 
     def _row_of(self, vehicle: Vehicle) -> int:
-        if self.objects_vehicles and vehicle is self.objects_vehicles[0]:
-            return 0
-        if isinstance(vehicle, VehicleView):
-            for row, v in self._view_cache.items():
-                if v is vehicle:
-                    return row
-        return -1
+        if isinstance(vehicle, VehicleView) and vehicle.road is self:
+            return vehicle.row
+        return self.object_rows.get(id(vehicle), -1)
 
     def close_objects_to(
         self,
@@ -296,11 +460,11 @@ class ArrayRoad(Road):
     # ----- one tick ----------------------------------------------------------------------------------
 
     def act(self) -> None:
-        """Every driver decides: the ego through highway-env, the traffic in one kernel call."""
-        if self.ego_external:
-            for v in self.objects_vehicles:
-                v.act()
-            self.mirror_ego()
+        """Every driver decides: the highway-env vehicles through highway-env, the traffic in one
+        kernel call."""
+        for v in self._driven_objects():
+            v.act()
+        self._mirror_objects()
         t = self.traffic
         if self._events.shape[0] < t.capacity:
             self._events = np.zeros((t.capacity, N_EVENT))
@@ -309,46 +473,55 @@ class ArrayRoad(Road):
             self._cut_in_event(e)
 
     def step(self, dt: float) -> None:
-        """Every vehicle moves, then collisions are resolved (ego included)."""
+        """Every vehicle moves, then collisions are resolved (the highway-env vehicles included)."""
         t = self.traffic
         move(t.f, t.i, self.geometry.lanes, self.geometry.lane_width, dt)
-        if self.ego_external:
-            for v in self.objects_vehicles:
-                v.step(dt)
-            self.mirror_ego()
+        for v in self._driven_objects():
+            v.step(dt)
+        self._mirror_objects()
         collide(t.f, t.i, dt)
-        if self.objects_vehicles:
-            ego = self.objects_vehicles[0]
-            for obstacle in self.objects:  # highway-env road objects meet the ego (not the traffic rows)
-                ego.handle_collisions(obstacle, dt)
-            if self.ego_external:
-                if t.i[0, I_IMPACT]:
-                    ego.impact = np.array((t.f[0, F_IMPACT_X], t.f[0, F_IMPACT_Y]))
-                    t.i[0, I_IMPACT] = 0
-                ego.crashed = bool(ego.crashed or t.i[0, I_CRASHED])
-            else:
+        for k, v in enumerate(self.objects_vehicles):
+            for obstacle in self.objects:  # highway-env road objects meet these vehicles (not the rows)
+                v.handle_collisions(obstacle, dt)
+            if k == 0 and not self.ego_external:
                 self.sync_ego()
+                continue
+            row = self.object_rows[id(v)]
+            if t.i[row, I_IMPACT]:
+                v.impact = np.array((t.f[row, F_IMPACT_X], t.f[row, F_IMPACT_Y]))
+                t.i[row, I_IMPACT] = 0
+            v.crashed = bool(v.crashed or t.i[row, I_CRASHED])
         self.changed()
 
+    def _driven_objects(self) -> list[Vehicle]:
+        """The highway-env vehicles highway-env drives (all of them, but an autopilot ego)."""
+        return self.objects_vehicles if self.ego_external else self.objects_vehicles[1:]
+
+    def _mirror_objects(self) -> None:
+        for v in self._driven_objects():
+            self.mirror(v, self.object_rows[id(v)])
+
     def changed(self) -> None:
-        """Forget the views (the arrays moved on)."""
+        """Forget the list of views and the lane members (the arrays moved on)."""
         self._views = None
-        self._view_cache = {}
         self._members = None
 
     def mirror_ego(self) -> None:
         """Write the ego object's state into row 0."""
-        ego = self.objects_vehicles[0]
-        f, i = self.traffic.f[0], self.traffic.i[0]
-        f[F_X], f[F_Y] = ego.position
-        f[F_HEADING], f[F_SPEED] = ego.heading, ego.speed
-        f[F_ACC] = (ego.action or {}).get("acceleration", 0.0)
-        f[F_V0] = getattr(ego, "target_speed", ego.speed)
-        lane = ego.lane_index[2]
+        self.mirror(self.objects_vehicles[0], 0)
+
+    def mirror(self, vehicle: Vehicle, row: int) -> None:
+        """Write a highway-env vehicle's state into its row."""
+        f, i = self.traffic.f[row], self.traffic.i[row]
+        f[F_X], f[F_Y] = vehicle.position
+        f[F_HEADING], f[F_SPEED] = vehicle.heading, vehicle.speed
+        f[F_ACC] = (vehicle.action or {}).get("acceleration", 0.0)
+        f[F_V0] = getattr(vehicle, "target_speed", vehicle.speed)
+        lane = vehicle.lane_index[2]
         i[I_LANE] = lane
-        target = getattr(ego, "target_lane_index", None)
+        target = getattr(vehicle, "target_lane_index", None)
         i[I_TARGET] = target[2] if target else lane
-        i[I_CRASHED] = int(bool(ego.crashed))
+        i[I_CRASHED] = int(bool(vehicle.crashed))
 
     def sync_ego(self) -> None:
         """Copy row 0 (an autopilot ego) into the ego object."""

@@ -37,6 +37,7 @@ from roguesim.envs.traffic_arrays import (
     F_X,
     F_Y,
     I_CRASHED,
+    I_EXTERNAL,
     I_LANE,
     I_VID,
     RoadGeometry,
@@ -198,6 +199,7 @@ class RogueHighwayEnv(HighwayEnv):
             geometry=RoadGeometry(self.config["lanes_count"]),
             rogue_color=tuple(self.config["rogue"]["color"]),
         )
+        self.road.new_vehicle_id = self._new_vehicle_id  # user-added highway-env vehicles too
 
     def define_spaces(self) -> None:
         """AbstractEnv.define_spaces; the fast scenario observes Kinematics without pandas."""
@@ -331,6 +333,12 @@ class RogueHighwayEnv(HighwayEnv):
         else:
             self.road.set_ego_row(ego, external=True)
 
+    def _new_vehicle_id(self) -> int:
+        """A vehicle_id no vehicle of this episode had."""
+        vid = self._next_vehicle_id
+        self._next_vehicle_id += 1
+        return vid
+
     def _driver_params(self, kind: str, vclass: str, target: float, rng: np.random.Generator) -> dict:
         cfg = self.config
         return driver_row(
@@ -355,8 +363,7 @@ class RogueHighwayEnv(HighwayEnv):
     ) -> int:
         """A new vehicle with a fresh vehicle_id written into a row (returned); its driver's and rogue
         parameters drawn from its own RNG stream."""
-        vid = self._next_vehicle_id
-        self._next_vehicle_id += 1
+        vid = self._new_vehicle_id()
         rng = self._driver_rng()
         params = self._driver_params(kind, vclass, target, rng)
         return self.road.add_vehicle(vid, kind, vclass, lane_id, x, speed, params, rng=rng, row=row)
@@ -443,7 +450,7 @@ class RogueHighwayEnv(HighwayEnv):
         ego_x = float(t.f[0, F_X])
         limit = cfg["traffic_length"] / 2 + cfg["recycle_margin"]
         rows = t.alive_rows()
-        rows = rows[rows != 0]
+        rows = rows[(rows != 0) & (t.i[rows, I_EXTERNAL] == 0)]  # highway-env vehicles are their owners'
         leaving = rows[np.abs(t.f[rows, F_X] - ego_x) > limit].tolist()
         leaving += [
             int(r)

@@ -3,15 +3,20 @@ the ego in the traffic, recycling, wrecks, views and the readers of the tables."
 
 from __future__ import annotations
 
+import re
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 from highway_env.envs.common.observation import KinematicObservation
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim import envs
-from roguesim.envs.array_road import ArrayRoad, VehicleView
-from roguesim.envs.traffic_arrays import F_SPEED, F_X, F_Y, I_CRASHED, I_LANE, I_TARGET, I_VID
+from roguesim.envs.array_road import ArrayRoad, VehicleGone, VehicleView
+from roguesim.envs.traffic_arrays import F_ACC, F_SPEED, F_X, F_Y, I_ALIVE, I_CRASHED, I_LANE, I_TARGET, I_VID
 from roguesim.envs.traffic_kernels import lane_members, neighbours
 
 BASE = {"prediction": False, "duration": 1000}
@@ -160,11 +165,12 @@ def test_wrecks_are_towed_after_wreck_clear_time(clear_after):
     assert wrecked <= {r["vehicle_id"] for r in env.collisions}
 
 
-def test_views_are_snapshots_of_the_rows():
-    env = make()
+def test_views_are_live_and_fail_clearly_once_their_vehicle_is_gone():
+    env = make(ego_autopilot=True)
     env.reset(seed=0)
     env.step(1)
-    vehicles = env.road.vehicles
+    road, t = env.road, env.road.traffic
+    vehicles = road.vehicles
     assert vehicles[0] is env.vehicle
     assert len(vehicles) == 101 and all(isinstance(v, VehicleView) for v in vehicles[1:])
     s = envs.traffic_snapshot(env)
@@ -172,13 +178,65 @@ def test_views_are_snapshots_of_the_rows():
     assert np.allclose([v.position for v in vehicles], s.positions)
     assert [v.behaviour for v in vehicles[1:]] == s.behaviour[1:].tolist()
     view = vehicles[5]
-    before = view.position.copy()
+    row, vid = view.row, view.vehicle_id
+    before = view.position
     view.act()
     view.step(0.05)  # views do not drive: the kernels do
     assert np.array_equal(view.position, before)
-    assert env.road.vehicles is vehicles  # one set of views per tick
+    with pytest.raises(AttributeError, match="VehicleView.speed is read-only"):
+        view.speed = 3.0
     env.step(1)
-    assert env.road.vehicles is not vehicles
+    # Held across a step, the view follows its vehicle (its row, read when asked).
+    assert not np.array_equal(view.position, before)
+    assert view.position.tolist() == t.f[row, [F_X, F_Y]].tolist() and view.speed == t.f[row, F_SPEED]
+    assert road.view(row) is view and view in road.vehicles  # one view per vehicle
+    t.f[row, F_X] += 5000.0  # far beyond the stretch: recycled at the next check (every 0.25 s)
+    for _ in range(10):
+        env.step(1)
+    assert t.i[row, I_ALIVE] and t.i[row, I_VID] != vid  # the row holds a new vehicle
+    assert not view.alive and road.view(row) is not view
+    with pytest.raises(VehicleGone, match=f"vehicle {vid} has left the road"):
+        _ = view.position
+    with pytest.raises(VehicleGone):
+        _ = view.lane_index
+
+
+def test_highway_env_vehicles_added_to_the_road_are_seen_by_the_traffic():
+    """The extension point: a user's highway-env vehicle beside the array traffic is followed,
+    yielded to and collided with, and highway-env drives it."""
+    env = make(
+        ego_autopilot=True, normal_vehicles_count=30, rogue_vehicles_count=0, terminate_on_ego_crash=False
+    )
+    env.reset(seed=4)
+    road, t = env.road, env.road.traffic
+    rows = [int(r) for r in t.alive_rows()[1:]]
+    # A follower with at least 60 m free ahead in its lane: a stopped car goes 40 m ahead of it.
+    members = lane_members(t.f, t.i, 4, 4.0)
+    gaps = {r: t.f[neighbours(t.f, members, int(t.i[r, I_LANE]), r)[0], F_X] - t.f[r, F_X] for r in rows}
+    follower = next(r for r in rows if gaps[r] > 60 and abs(t.f[r, F_Y] - 4.0 * t.i[r, I_LANE]) < 0.5)
+    lane = ("0", "1", int(t.i[follower, I_LANE]))
+    stopped = Vehicle(road, road.network.get_lane(lane).position(t.f[follower, F_X] + 40.0, 0.0), 0.0, 0.0)
+    road.vehicles.append(stopped)
+    row = road.add_object(stopped)  # already on the road: the same row
+    assert row > 0 and t.i[row, I_VID] == stopped.vehicle_id and stopped in road.vehicles
+    assert stopped.vehicle_id not in {int(t.i[r, I_VID]) for r in rows}  # a fresh id
+    front, _ = road.neighbour_vehicles(road.view(follower), lane)
+    assert front is stopped  # the traffic's neighbour rule sees it
+    env.step(1)
+    assert t.f[follower, F_ACC] < -2.0  # brakes for it
+    assert t.f[row, F_X] == stopped.position[0] and not stopped.crashed
+    # A second one put onto a moving row's body collides with it, both ways.
+    other = next(r for r in rows if r != follower and not t.i[r, I_CRASHED])
+    driven = IDMVehicle(road, t.f[other, [F_X, F_Y]] + (1.0, 0.0), 0.0, 20.0)
+    road.vehicles.append(driven)
+    env.step(1)
+    assert driven.crashed and t.i[other, I_CRASHED]
+    assert any(r["vehicle_id"] == driven.vehicle_id for r in env.collisions)
+    for _ in range(200):  # never recycled: the user's vehicles stay theirs
+        env.step(1)
+    assert road.vehicles[:3] == [env.vehicle, stopped, driven]
+    road.vehicles.remove(stopped)
+    assert stopped not in road.vehicles and not t.i[row, I_ALIVE]
 
 
 def test_neighbour_vehicles_agree_with_the_kernels():
@@ -270,3 +328,11 @@ def test_advance_before_reset_is_a_clear_error():
     env.road = env.vehicle = None
     with pytest.raises(RuntimeError, match=r"advance\(\) before reset\(\)"):
         env.advance()
+
+
+def test_the_examples_in_docs_engine_md_run():
+    text = (Path(__file__).resolve().parents[1] / "docs" / "engine.md").read_text()
+    blocks = re.findall(r"```python\n(.*?)```", text, re.S)
+    assert len(blocks) == 2
+    for block in blocks:
+        exec(compile(block, "docs/engine.md", "exec"), {})  # each ends in its own assertion
