@@ -25,70 +25,12 @@ from roguesim.envs.config import VEHICLE_CLASSES, VehicleClass
 from roguesim.envs.drivers import DRIVER_MODEL, DriverModel, cutin_wait, draw_behaviour, draw_driver, is_heavy
 from roguesim.envs.traffic_arrays import (
     CLASSES,
-    E_BRAKING,
-    E_FOLLOWER,
-    E_FROM,
-    E_GAP_FRONT,
-    E_GAP_REAR,
-    E_ROW,
-    E_TO,
-    F_A,
-    F_ACC,
-    F_ACC_MAX,
-    F_ATH,
-    F_B,
-    F_BIAS,
-    F_BRAKE_MAX,
-    F_CLOCK,
-    F_CUT_CLEAR,
-    F_CUT_DUR,
-    F_CUT_NEXT,
-    F_CUT_RATE,
-    F_CUT_TGAP,
-    F_DIAG,
-    F_HEADING,
-    F_IMPACT_X,
-    F_IMPACT_Y,
-    F_LATE_B,
-    F_LC_DELAY,
-    F_LC_DUR,
-    F_LENGTH,
-    F_MOVE_DUR,
-    F_MOVE_START,
-    F_N1_AMP,
-    F_N1_PH,
-    F_N1_W,
-    F_N2_AMP,
-    F_N2_PH,
-    F_N2_W,
-    F_POLITE,
-    F_RIGHT_LOOK,
-    F_S0,
-    F_SAFE_B,
-    F_SPEED,
-    F_STEER,
-    F_T,
-    F_TIMER,
-    F_V0,
-    F_VMAX,
-    F_WIDTH,
-    F_X,
-    F_Y,
-    I_ALIVE,
-    I_CRASHED,
-    I_EXTERNAL,
-    I_HEAVY,
-    I_HUMAN,
-    I_IMPACT,
-    I_KIND,
-    I_LANE,
-    I_MOVE_LANE,
-    I_TARGET,
-    I_VCLASS,
-    I_VID,
     KIND_CODE,
     KINDS,
     N_EVENT,
+    E,
+    F,
+    I,
     RoadGeometry,
     TrafficArrays,
     gather,
@@ -116,13 +58,13 @@ def driver_row(
             draw_behaviour(rng, kind, rogue, speed_limit, lane_width, vclass.width, p["COMFORT_ACC_MAX"])
         )
     row = {
-        F_BRAKE_MAX: p["BRAKE_MAX"],
-        F_ACC_MAX: vclass.acc_max,
-        F_B: -vclass.comfort_acc_min,
-        F_V0: p.get("target_speed", target_speed),
-        F_VMAX: p.get("MAX_SPEED", Vehicle.MAX_SPEED),
-        F_LC_DELAY: p.get("LANE_CHANGE_DELAY", IDMVehicle.LANE_CHANGE_DELAY),
-        F_LATE_B: p.get("late_braking", 0.0),
+        F.BRAKE_MAX: p["BRAKE_MAX"],
+        F.ACC_MAX: vclass.acc_max,
+        F.B: -vclass.comfort_acc_min,
+        F.V0: p.get("target_speed", target_speed),
+        F.VMAX: p.get("MAX_SPEED", Vehicle.MAX_SPEED),
+        F.LC_DELAY: p.get("LANE_CHANGE_DELAY", IDMVehicle.LANE_CHANGE_DELAY),
+        F.LATE_B: p.get("late_braking", 0.0),
     }
     row.update({col: p[name] for name, col in _DRIVER_COLUMNS.items()})
     row.update({col: p.get(name, 0.0) for name, col in _CUTIN_COLUMNS.items()})
@@ -132,29 +74,29 @@ def driver_row(
         waves = ((p["zigzag_amplitude"], 2.0 * math.pi / p["zigzag_period"], p["zigzag_phase"]),)
     else:
         waves = p["lane_noise"]
-    for k, cols in enumerate(((F_N1_AMP, F_N1_W, F_N1_PH), (F_N2_AMP, F_N2_W, F_N2_PH))):
+    for k, cols in enumerate(((F.N1_AMP, F.N1_W, F.N1_PH), (F.N2_AMP, F.N2_W, F.N2_PH))):
         row.update(zip(cols, waves[k] if k < len(waves) else (0.0, 0.0, 0.0)))
     return row
 
 
 # Driver parameters (drivers.draw_driver's names) and the columns that hold them.
 _DRIVER_COLUMNS = {
-    "COMFORT_ACC_MAX": F_A,
-    "TIME_WANTED": F_T,
-    "JAM_DISTANCE": F_S0,
-    "POLITENESS": F_POLITE,
-    "KEEP_RIGHT_BIAS": F_BIAS,
-    "LANE_CHANGE_MIN_ACC_GAIN": F_ATH,
-    "SAFE_BRAKING": F_SAFE_B,
-    "RIGHT_LOOKAHEAD": F_RIGHT_LOOK,
-    "LANE_CHANGE_DURATION": F_LC_DUR,
+    "COMFORT_ACC_MAX": F.A,
+    "TIME_WANTED": F.T,
+    "JAM_DISTANCE": F.S0,
+    "POLITENESS": F.POLITE,
+    "KEEP_RIGHT_BIAS": F.BIAS,
+    "LANE_CHANGE_MIN_ACC_GAIN": F.ATH,
+    "SAFE_BRAKING": F.SAFE_B,
+    "RIGHT_LOOKAHEAD": F.RIGHT_LOOK,
+    "LANE_CHANGE_DURATION": F.LC_DUR,
 }
 _CUTIN_COLUMNS = {
-    "cutin_rate": F_CUT_RATE,
-    "cutin_clearance": F_CUT_CLEAR,
-    "cutin_time_gap": F_CUT_TGAP,
-    "cutin_duration": F_CUT_DUR,
-    "next_cutin": F_CUT_NEXT,
+    "cutin_rate": F.CUT_RATE,
+    "cutin_clearance": F.CUT_CLEAR,
+    "cutin_time_gap": F.CUT_TGAP,
+    "cutin_duration": F.CUT_DUR,
+    "next_cutin": F.CUT_NEXT,
 }
 
 
@@ -204,7 +146,7 @@ class VehicleView(IDMVehicle):
     def __init__(self, road: ArrayRoad, row: int) -> None:  # no IDMVehicle.__init__: nothing to copy
         self.road = road
         self.row = row
-        self.vehicle_id = int(road.traffic.i[row, I_VID])
+        self.vehicle_id = int(road.traffic.i[row, I.VID])
         self.log: list = []
         self.history: deque = deque(maxlen=Vehicle.HISTORY_SIZE)
 
@@ -212,7 +154,7 @@ class VehicleView(IDMVehicle):
         """The view's row, checked to still hold its vehicle (VehicleGone otherwise)."""
         i = self.road.traffic.i
         row = self.row
-        if row >= i.shape[0] or not i[row, I_ALIVE] or i[row, I_VID] != self.vehicle_id:
+        if row >= i.shape[0] or not i[row, I.ALIVE] or i[row, I.VID] != self.vehicle_id:
             raise VehicleGone(
                 f"vehicle {self.vehicle_id} has left the road (recycled or removed): its view is stale"
             )
@@ -222,40 +164,40 @@ class VehicleView(IDMVehicle):
     def alive(self) -> bool:
         """Whether the vehicle is still on the road (its view can be read)."""
         i = self.road.traffic.i
-        return bool(self.row < i.shape[0] and i[self.row, I_ALIVE] and i[self.row, I_VID] == self.vehicle_id)
+        return bool(self.row < i.shape[0] and i[self.row, I.ALIVE] and i[self.row, I.VID] == self.vehicle_id)
 
-    position = _live(lambda v, r: v.road.traffic.f[r, [F_X, F_Y]], "position")
-    heading = _float(F_HEADING, "heading")
-    speed = _float(F_SPEED, "speed")
-    LENGTH = _float(F_LENGTH, "LENGTH")
-    WIDTH = _float(F_WIDTH, "WIDTH")
-    diagonal = _float(F_DIAG, "diagonal")
-    target_speed = _float(F_V0, "target_speed")
-    MAX_SPEED = _float(F_VMAX, "MAX_SPEED")
-    ACC_MAX = _float(F_ACC_MAX, "ACC_MAX")
-    BRAKE_MAX = _float(F_BRAKE_MAX, "BRAKE_MAX")
-    COMFORT_ACC_MAX = _float(F_A, "COMFORT_ACC_MAX")
-    COMFORT_ACC_MIN = _live(lambda v, r: -float(v.road.traffic.f[r, F_B]), "COMFORT_ACC_MIN")
-    TIME_WANTED = _float(F_T, "TIME_WANTED")
-    JAM_DISTANCE = _float(F_S0, "JAM_DISTANCE")
-    POLITENESS = _float(F_POLITE, "POLITENESS")
-    timer = _float(F_TIMER, "timer")
-    lane_index = _lane(I_LANE, "lane_index")
-    target_lane_index = _lane(I_TARGET, "target_lane_index")
-    lane = _live(lambda v, r: v.road.network.get_lane((*_SEGMENT, int(v.road.traffic.i[r, I_LANE]))), "lane")
-    crashed = _live(lambda v, r: bool(v.road.traffic.i[r, I_CRASHED]), "crashed")
+    position = _live(lambda v, r: v.road.traffic.f[r, [F.X, F.Y]], "position")
+    heading = _float(F.HEADING, "heading")
+    speed = _float(F.SPEED, "speed")
+    LENGTH = _float(F.LENGTH, "LENGTH")
+    WIDTH = _float(F.WIDTH, "WIDTH")
+    diagonal = _float(F.DIAG, "diagonal")
+    target_speed = _float(F.V0, "target_speed")
+    MAX_SPEED = _float(F.VMAX, "MAX_SPEED")
+    ACC_MAX = _float(F.ACC_MAX, "ACC_MAX")
+    BRAKE_MAX = _float(F.BRAKE_MAX, "BRAKE_MAX")
+    COMFORT_ACC_MAX = _float(F.A, "COMFORT_ACC_MAX")
+    COMFORT_ACC_MIN = _live(lambda v, r: -float(v.road.traffic.f[r, F.B]), "COMFORT_ACC_MIN")
+    TIME_WANTED = _float(F.T, "TIME_WANTED")
+    JAM_DISTANCE = _float(F.S0, "JAM_DISTANCE")
+    POLITENESS = _float(F.POLITE, "POLITENESS")
+    timer = _float(F.TIMER, "timer")
+    lane_index = _lane(I.LANE, "lane_index")
+    target_lane_index = _lane(I.TARGET, "target_lane_index")
+    lane = _live(lambda v, r: v.road.network.get_lane((*_SEGMENT, int(v.road.traffic.i[r, I.LANE]))), "lane")
+    crashed = _live(lambda v, r: bool(v.road.traffic.i[r, I.CRASHED]), "crashed")
     action = _live(
         lambda v, r: {
-            "steering": float(v.road.traffic.f[r, F_STEER]),
-            "acceleration": float(v.road.traffic.f[r, F_ACC]),
+            "steering": float(v.road.traffic.f[r, F.STEER]),
+            "acceleration": float(v.road.traffic.f[r, F.ACC]),
         },
         "action",
     )
-    vehicle_class = _live(lambda v, r: CLASSES[int(v.road.traffic.i[r, I_VCLASS])], "vehicle_class")
-    behaviour = _live(lambda v, r: KINDS[int(v.road.traffic.i[r, I_KIND])], "behaviour")
-    is_rogue = _live(lambda v, r: KINDS[int(v.road.traffic.i[r, I_KIND])] != "normal", "is_rogue")
+    vehicle_class = _live(lambda v, r: CLASSES[int(v.road.traffic.i[r, I.VCLASS])], "vehicle_class")
+    behaviour = _live(lambda v, r: KINDS[int(v.road.traffic.i[r, I.KIND])], "behaviour")
+    is_rogue = _live(lambda v, r: KINDS[int(v.road.traffic.i[r, I.KIND])] != "normal", "is_rogue")
     color = _live(
-        lambda v, r: v.road.rogue_color if v.road.traffic.i[r, I_KIND] != KIND_CODE["normal"] else None,
+        lambda v, r: v.road.rogue_color if v.road.traffic.i[r, I.KIND] != KIND_CODE["normal"] else None,
         "color",
     )
 
@@ -296,7 +238,7 @@ class ArrayRoad(Road):
 
     `objects_vehicles` are the highway-env vehicles on it: the ego first (row 0), then any a user
     adds (`add_object`, or `road.vehicles.append`). Each has a row of its own that mirrors it every
-    tick (I_EXTERNAL: the kernels do not drive it), so the traffic follows it, yields to it and
+    tick (I.EXTERNAL: the kernels do not drive it), so the traffic follows it, yields to it and
     collides with it; collision pushes and crash flags are handed back to the object.
     """
 
@@ -380,12 +322,12 @@ class ArrayRoad(Road):
         t = self.traffic
         t.f[row] = 0.0
         t.i[row] = 0
-        t.i[row, I_ALIVE], t.i[row, I_VID], t.i[row, I_KIND] = 1, vehicle_id, KIND_CODE["normal"]
-        t.i[row, I_VCLASS] = CLASSES.index("car")
-        t.f[row, F_LENGTH], t.f[row, F_WIDTH] = vehicle.LENGTH, vehicle.WIDTH
-        t.f[row, F_DIAG] = vehicle.diagonal
-        t.i[row, I_EXTERNAL], t.i[row, I_HUMAN] = 1, 0
-        t.f[row, F_BRAKE_MAX] = getattr(vehicle, "BRAKE_MAX", brake_max)
+        t.i[row, I.ALIVE], t.i[row, I.VID], t.i[row, I.KIND] = 1, vehicle_id, KIND_CODE["normal"]
+        t.i[row, I.VCLASS] = CLASSES.index("car")
+        t.f[row, F.LENGTH], t.f[row, F.WIDTH] = vehicle.LENGTH, vehicle.WIDTH
+        t.f[row, F.DIAG] = vehicle.diagonal
+        t.i[row, I.EXTERNAL], t.i[row, I.HUMAN] = 1, 0
+        t.f[row, F.BRAKE_MAX] = getattr(vehicle, "BRAKE_MAX", brake_max)
         self.mirror(vehicle, row)
 
     def view(self, row: int) -> Vehicle:
@@ -394,9 +336,9 @@ class ArrayRoad(Road):
         if row == 0 and self.objects_vehicles:
             return self.objects_vehicles[0]
         cached = self._view_cache.get(row)
-        if cached is not None and cached.vehicle_id == self.traffic.i[row, I_VID]:
+        if cached is not None and cached.vehicle_id == self.traffic.i[row, I.VID]:
             return cached
-        if self.traffic.i[row, I_EXTERNAL]:
+        if self.traffic.i[row, I.EXTERNAL]:
             for v in self.objects_vehicles:
                 if self.object_rows.get(id(v)) == row:
                     return v
@@ -436,8 +378,8 @@ class ArrayRoad(Road):
         me = self._row_of(vehicle)
         rows = rows[rows != me]
         f = self.traffic.f
-        delta = gather(f, rows, (F_X, F_Y)) - np.asarray(vehicle.position, dtype=np.float64)
-        lane_dist = f[rows, F_X] - float(vehicle.position[0])
+        delta = gather(f, rows, (F.X, F.Y)) - np.asarray(vehicle.position, dtype=np.float64)
+        lane_dist = f[rows, F.X] - float(vehicle.position[0])
         keep = np.sqrt(np.einsum("ij,ij->i", delta, delta)) < distance
         if not see_behind:
             keep &= -2 * vehicle.LENGTH < lane_dist
@@ -487,10 +429,10 @@ class ArrayRoad(Road):
                 self.sync_ego()
                 continue
             row = self.object_rows[id(v)]
-            if t.i[row, I_IMPACT]:
-                v.impact = np.array((t.f[row, F_IMPACT_X], t.f[row, F_IMPACT_Y]))
-                t.i[row, I_IMPACT] = 0
-            v.crashed = bool(v.crashed or t.i[row, I_CRASHED])
+            if t.i[row, I.IMPACT]:
+                v.impact = np.array((t.f[row, F.IMPACT_X], t.f[row, F.IMPACT_Y]))
+                t.i[row, I.IMPACT] = 0
+            v.crashed = bool(v.crashed or t.i[row, I.CRASHED])
         self.changed()
 
     def _driven_objects(self) -> list[Vehicle]:
@@ -513,44 +455,44 @@ class ArrayRoad(Road):
     def mirror(self, vehicle: Vehicle, row: int) -> None:
         """Write a highway-env vehicle's state into its row."""
         f, i = self.traffic.f[row], self.traffic.i[row]
-        f[F_X], f[F_Y] = vehicle.position
-        f[F_HEADING], f[F_SPEED] = vehicle.heading, vehicle.speed
-        f[F_ACC] = (vehicle.action or {}).get("acceleration", 0.0)
-        f[F_V0] = getattr(vehicle, "target_speed", vehicle.speed)
+        f[F.X], f[F.Y] = vehicle.position
+        f[F.HEADING], f[F.SPEED] = vehicle.heading, vehicle.speed
+        f[F.ACC] = (vehicle.action or {}).get("acceleration", 0.0)
+        f[F.V0] = getattr(vehicle, "target_speed", vehicle.speed)
         lane = vehicle.lane_index[2]
-        i[I_LANE] = lane
+        i[I.LANE] = lane
         target = getattr(vehicle, "target_lane_index", None)
-        i[I_TARGET] = target[2] if target else lane
-        i[I_CRASHED] = int(bool(vehicle.crashed))
+        i[I.TARGET] = target[2] if target else lane
+        i[I.CRASHED] = int(bool(vehicle.crashed))
 
     def sync_ego(self) -> None:
         """Copy row 0 (an autopilot ego) into the ego object."""
         ego = self.objects_vehicles[0]
         f, i = self.traffic.f[0], self.traffic.i[0]
-        ego.position = np.array((f[F_X], f[F_Y]))
-        ego.heading, ego.speed = float(f[F_HEADING]), float(f[F_SPEED])
-        ego.action = {"steering": float(f[F_STEER]), "acceleration": float(f[F_ACC])}
-        ego.crashed = bool(i[I_CRASHED])
-        ego.lane_index = (*_SEGMENT, int(i[I_LANE]))
+        ego.position = np.array((f[F.X], f[F.Y]))
+        ego.heading, ego.speed = float(f[F.HEADING]), float(f[F.SPEED])
+        ego.action = {"steering": float(f[F.STEER]), "acceleration": float(f[F.ACC])}
+        ego.crashed = bool(i[I.CRASHED])
+        ego.lane_index = (*_SEGMENT, int(i[I.LANE]))
         ego.lane = self.network.get_lane(ego.lane_index)
         if isinstance(ego, ControlledVehicle):
-            ego.target_lane_index = (*_SEGMENT, int(i[I_TARGET]))
+            ego.target_lane_index = (*_SEGMENT, int(i[I.TARGET]))
 
     def _cut_in_event(self, e: np.ndarray) -> None:
         """Record a cut-in (as CutInBehaviour does) and draw the rogue's next attempt."""
         f, i = self.traffic.f, self.traffic.i
-        row, follower = int(e[E_ROW]), int(e[E_FOLLOWER])
-        f[row, F_CUT_NEXT] = cutin_wait(self.rngs[row], float(f[row, F_CUT_RATE]), float(f[row, F_CLOCK]))
+        row, follower = int(e[E.ROW]), int(e[E.FOLLOWER])
+        f[row, F.CUT_NEXT] = cutin_wait(self.rngs[row], float(f[row, F.CUT_RATE]), float(f[row, F.CLOCK]))
         self.rogue_events.append(
             {
-                "vehicle_id": int(i[row, I_VID]),
-                "from_lane": int(e[E_FROM]),
-                "to_lane": int(e[E_TO]),
-                "gap_front": float(e[E_GAP_FRONT]),
-                "gap_rear": float(e[E_GAP_REAR]),
-                "follower_id": int(i[follower, I_VID]) if follower >= 0 else -1,
-                "follower_braking": float(e[E_BRAKING]),
-                "mobil_safe": bool(e[E_BRAKING] >= -f[row, F_SAFE_B]),
+                "vehicle_id": int(i[row, I.VID]),
+                "from_lane": int(e[E.FROM]),
+                "to_lane": int(e[E.TO]),
+                "gap_front": float(e[E.GAP_FRONT]),
+                "gap_rear": float(e[E.GAP_REAR]),
+                "follower_id": int(i[follower, I.VID]) if follower >= 0 else -1,
+                "follower_braking": float(e[E.BRAKING]),
+                "mobil_safe": bool(e[E.BRAKING] >= -f[row, F.SAFE_B]),
                 "mobil_accepts": False,
             }
         )
@@ -579,20 +521,20 @@ class ArrayRoad(Road):
         for col, value in params.items():
             f[col] = value
         y = self.geometry.lane_y(lane)
-        f[F_X], f[F_Y], f[F_HEADING], f[F_SPEED] = x, y, 0.0, speed
-        f[F_LENGTH], f[F_WIDTH] = c.length, c.width
-        f[F_DIAG] = math.sqrt(c.length**2 + c.width**2)
-        f[F_MOVE_START], f[F_MOVE_DUR] = -math.inf, f[F_LC_DUR] or 1.0
+        f[F.X], f[F.Y], f[F.HEADING], f[F.SPEED] = x, y, 0.0, speed
+        f[F.LENGTH], f[F.WIDTH] = c.length, c.width
+        f[F.DIAG] = math.sqrt(c.length**2 + c.width**2)
+        f[F.MOVE_START], f[F.MOVE_DUR] = -math.inf, f[F.LC_DUR] or 1.0
         # highway-env's IDMVehicle starts its lane-change timer at a position-dependent phase.
-        f[F_TIMER] = (x + y) * math.pi % IDMVehicle.LANE_CHANGE_DELAY
-        i[I_ALIVE], i[I_VID], i[I_KIND], i[I_VCLASS] = (
+        f[F.TIMER] = (x + y) * math.pi % IDMVehicle.LANE_CHANGE_DELAY
+        i[I.ALIVE], i[I.VID], i[I.KIND], i[I.VCLASS] = (
             1,
             vehicle_id,
             KIND_CODE[kind],
             CLASSES.index(vclass),
         )
-        i[I_HEAVY], i[I_HUMAN] = int(is_heavy(c)), 1
-        i[I_LANE] = i[I_TARGET] = i[I_MOVE_LANE] = lane
+        i[I.HEAVY], i[I.HUMAN] = int(is_heavy(c)), 1
+        i[I.LANE] = i[I.TARGET] = i[I.MOVE_LANE] = lane
         if rng is not None:
             self.rngs[row] = rng
         self.changed()
@@ -609,13 +551,13 @@ class ArrayRoad(Road):
         whose parameters were written by add_vehicle, and the object follows the row)."""
         self.ego_external = external
         t = self.traffic
-        t.i[0, I_ALIVE], t.i[0, I_VID], t.i[0, I_KIND] = 1, 0, KIND_CODE["normal"]
-        t.i[0, I_VCLASS] = CLASSES.index("car")
-        t.f[0, F_LENGTH], t.f[0, F_WIDTH] = ego.LENGTH, ego.WIDTH
-        t.f[0, F_DIAG] = ego.diagonal
+        t.i[0, I.ALIVE], t.i[0, I.VID], t.i[0, I.KIND] = 1, 0, KIND_CODE["normal"]
+        t.i[0, I.VCLASS] = CLASSES.index("car")
+        t.f[0, F.LENGTH], t.f[0, F.WIDTH] = ego.LENGTH, ego.WIDTH
+        t.f[0, F.DIAG] = ego.diagonal
         if external:
-            t.i[0, I_EXTERNAL], t.i[0, I_HUMAN] = 1, 0
-            t.f[0, F_BRAKE_MAX] = getattr(ego, "BRAKE_MAX", brake_max)
+            t.i[0, I.EXTERNAL], t.i[0, I.HUMAN] = 1, 0
+            t.f[0, F.BRAKE_MAX] = getattr(ego, "BRAKE_MAX", brake_max)
             self.mirror_ego()
         self.changed()
 
@@ -624,7 +566,7 @@ class ArrayRoad(Road):
         rows = self.traffic.alive_rows()
         f, i = self.traffic.f[rows], self.traffic.i[rows]
         table = np.stack(
-            [f[:, F_X], i[:, I_LANE], i[:, I_TARGET], f[:, F_LENGTH], f[:, F_SPEED], i[:, I_CRASHED]], axis=1
+            [f[:, F.X], i[:, I.LANE], i[:, I.TARGET], f[:, F.LENGTH], f[:, F.SPEED], i[:, I.CRASHED]], axis=1
         ).astype(np.float64)
         return rows, table
 

@@ -16,7 +16,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from roguesim.envs.snapshot import TrafficSnapshot
-from roguesim.envs.traffic_arrays import F_HEADING, F_LENGTH, F_SPEED, F_WIDTH, F_X, F_Y, I_VID
+from roguesim.envs.traffic_arrays import F, I
 from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.conflicts import (
     constant_velocity_paths,
@@ -52,7 +52,7 @@ def road_bodies(env: Any) -> Bodies:
     snapshot; a quarter of its cost, which matters at every step)."""
     t = env.unwrapped.road.traffic
     live = t.alive_rows()
-    h = t.f[live, F_HEADING]
+    h = t.f[live, F.HEADING]
     # One (n, 8) table (id, x, y, vx, vy, heading, length, width), filled by one compiled pass from
     # NumPy's cos and sin of the headings.
     rows = np.empty((len(live), 8))
@@ -74,10 +74,10 @@ def _bodies_kernel(f, i, live, cos_h, sin_h, rows):  # noqa: ANN001, ANN202
     the heading)."""
     for r in range(live.shape[0]):
         row = live[r]
-        v = f[row, F_SPEED]
-        rows[r, 0], rows[r, 1], rows[r, 2] = float(i[row, I_VID]), f[row, F_X], f[row, F_Y]
-        rows[r, 3], rows[r, 4], rows[r, 5] = v * cos_h[r], v * sin_h[r], f[row, F_HEADING]
-        rows[r, 6], rows[r, 7] = f[row, F_LENGTH], f[row, F_WIDTH]
+        v = f[row, F.SPEED]
+        rows[r, 0], rows[r, 1], rows[r, 2] = float(i[row, I.VID]), f[row, F.X], f[row, F.Y]
+        rows[r, 3], rows[r, 4], rows[r, 5] = v * cos_h[r], v * sin_h[r], f[row, F.HEADING]
+        rows[r, 6], rows[r, 7] = f[row, F.LENGTH], f[row, F.WIDTH]
 
 
 def no_warnings() -> dict:

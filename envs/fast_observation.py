@@ -9,7 +9,7 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.lanes import FastStraightLane
-from roguesim.envs.traffic_arrays import F_HEADING, F_SPEED, F_X, F_Y, gather
+from roguesim.envs.traffic_arrays import F, gather
 
 # Features this path computes; any other feature falls back to the stock (pandas) path.
 _FEATURES = {"presence", "x", "y", "vx", "vy", "heading", "cos_h", "sin_h"}
@@ -39,7 +39,7 @@ class FastKinematicObservation(KinematicObservation):
         if isinstance(road, ArrayRoad) and road.objects_vehicles and observer is road.objects_vehicles[0]:
             # The array engine: the state of every row at once, no vehicle objects.
             rows = road.traffic.alive_rows()
-            state = gather(road.traffic.f, rows, (F_X, F_Y, F_HEADING, F_SPEED))
+            state = gather(road.traffic.f, rows, (F.X, F.Y, F.HEADING, F.SPEED))
             positions, me = state[:, :2], 0  # row 0, the observer, comes first
         else:
             vehicles = road.vehicles

@@ -65,16 +65,7 @@ from typing import Any
 import numpy as np
 
 from roguesim.envs.errors import ConfigError
-from roguesim.envs.traffic_arrays import (
-    F_HEADING,
-    F_SPEED,
-    F_X,
-    F_Y,
-    I_KIND,
-    I_LANE,
-    I_VID,
-    KIND_CODE,
-)
+from roguesim.envs.traffic_arrays import KIND_CODE, F, I
 from roguesim.predictor import (
     MNNParams,
     MNNState,
@@ -242,7 +233,7 @@ def _kinematics_rows(env: Any) -> tuple[np.ndarray, np.ndarray]:
     t = env.road.traffic
     live = t.alive_rows()
     # NumPy's cos, as the snapshot computes vx; the table is read by one compiled pass.
-    cos_h = np.cos(t.f[live, F_HEADING])
+    cos_h = np.cos(t.f[live, F.HEADING])
     rows, rogue = np.empty((len(live), 6)), np.empty(len(live), np.int64)
     n_rogue = _compiled_kinematics()(t.f, t.i, live, cos_h, KIND_CODE["normal"], rows, rogue)
     return rows, rogue[:n_rogue]
@@ -263,10 +254,10 @@ def _kinematics_kernel(f, i, live, cos_h, normal, rows, rogue):  # noqa: ANN001,
     n_rogue = 0
     for r in range(live.shape[0]):
         row = live[r]
-        is_rogue = i[row, I_KIND] != normal and row != 0  # the ego row drives as "normal"
-        rows[r, 0], rows[r, 1] = f[row, F_X], f[row, F_Y]
-        rows[r, 2] = f[row, F_SPEED] * cos_h[r]
-        rows[r, 3], rows[r, 4] = float(i[row, I_LANE]), float(i[row, I_VID])
+        is_rogue = i[row, I.KIND] != normal and row != 0  # the ego row drives as "normal"
+        rows[r, 0], rows[r, 1] = f[row, F.X], f[row, F.Y]
+        rows[r, 2] = f[row, F.SPEED] * cos_h[r]
+        rows[r, 3], rows[r, 4] = float(i[row, I.LANE]), float(i[row, I.VID])
         rows[r, 5] = 1.0 if is_rogue else 0.0
         if is_rogue:
             rogue[n_rogue] = r

@@ -31,18 +31,7 @@ from roguesim.envs.fast_observation import FastKinematicObservation
 from roguesim.envs.lanes import fast_straight_road_network
 from roguesim.envs.online import OnlinePredictor, configured_predictor, default_prediction_config
 from roguesim.envs.overlay import render_rgb_array
-from roguesim.envs.traffic_arrays import (
-    F_LENGTH,
-    F_SPEED,
-    F_X,
-    F_Y,
-    I_CRASHED,
-    I_EXTERNAL,
-    I_LANE,
-    I_VID,
-    RoadGeometry,
-    gather,
-)
+from roguesim.envs.traffic_arrays import F, I, RoadGeometry, gather
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
 _DROPPED_KEYS = ("vehicles_count", "ego_spacing", "vehicles_density", "other_vehicles_type")
@@ -284,11 +273,11 @@ class RogueHighwayEnv(HighwayEnv):
         t = self.road.traffic
         rows = t.alive_rows()
         f = t.f
-        f[rows, F_SPEED] = capped_start_speeds(
-            f[rows, F_X], t.i[rows, I_LANE], f[rows, F_LENGTH], f[rows, F_SPEED]
+        f[rows, F.SPEED] = capped_start_speeds(
+            f[rows, F.X], t.i[rows, I.LANE], f[rows, F.LENGTH], f[rows, F.SPEED]
         )
         if self.road.ego_external:
-            self.vehicle.speed = float(f[0, F_SPEED])
+            self.vehicle.speed = float(f[0, F.SPEED])
         else:
             self.road.sync_ego()
 
@@ -395,18 +384,18 @@ class RogueHighwayEnv(HighwayEnv):
     def _record_collisions(self) -> None:
         """Append a record for every vehicle whose crashed flag went up during the last tick."""
         t = self.road.traffic
-        if not t.i[:, I_CRASHED].any():
+        if not t.i[:, I.CRASHED].any():
             return
         rows = t.alive_rows()
         classes, behaviours = t.labels(rows)
         self._add_crash_records(
-            t.i[rows, I_VID],
+            t.i[rows, I.VID],
             classes,
             behaviours,
             [b not in ("normal", "ego") for b in behaviours],
-            gather(t.f, rows, (F_X, F_Y)),
-            t.f[rows, F_SPEED],
-            t.i[rows, I_CRASHED] == 1,
+            gather(t.f, rows, (F.X, F.Y)),
+            t.f[rows, F.SPEED],
+            t.i[rows, I.CRASHED] == 1,
         )
 
     def _add_crash_records(
@@ -447,25 +436,25 @@ class RogueHighwayEnv(HighwayEnv):
             return
         cfg, road = self.config, self.road
         t = road.traffic
-        ego_x = float(t.f[0, F_X])
+        ego_x = float(t.f[0, F.X])
         limit = cfg["traffic_length"] / 2 + cfg["recycle_margin"]
         rows = t.alive_rows()
-        rows = rows[(rows != 0) & (t.i[rows, I_EXTERNAL] == 0)]  # highway-env vehicles are their owners'
-        leaving = rows[np.abs(t.f[rows, F_X] - ego_x) > limit].tolist()
+        rows = rows[(rows != 0) & (t.i[rows, I.EXTERNAL] == 0)]  # highway-env vehicles are their owners'
+        leaving = rows[np.abs(t.f[rows, F.X] - ego_x) > limit].tolist()
         leaving += [
             int(r)
-            for r in rows[t.i[rows, I_CRASHED] == 1]
-            if r not in leaving and self._wreck_due(int(t.i[r, I_VID]))
+            for r in rows[t.i[rows, I.CRASHED] == 1]
+            if r not in leaving and self._wreck_due(int(t.i[r, I.VID]))
         ]
         if not leaving:
             return
         _, table = road.rows_table()
         for row in leaving:
             (vclass,), (kind,) = t.labels(np.array([row]))
-            entry = self._entry(table, float(t.f[row, F_X]), ego_x, float(t.f[row, F_LENGTH]), vclass)
+            entry = self._entry(table, float(t.f[row, F.X]), ego_x, float(t.f[row, F.LENGTH]), vclass)
             if entry is None:
                 continue  # no room at the entry now: try again later
-            old_vid = int(t.i[row, I_VID])
+            old_vid = int(t.i[row, I.VID])
             road.remove_row(row)
             self._make_vehicle(kind, vclass, *entry, row=row)
             self._crash_times.pop(old_vid, None)

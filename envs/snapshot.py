@@ -7,24 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from roguesim.envs.array_road import ArrayRoad
-from roguesim.envs.traffic_arrays import (
-    CLASSES,
-    F_ACC,
-    F_HEADING,
-    F_LENGTH,
-    F_SPEED,
-    F_WIDTH,
-    F_X,
-    F_Y,
-    I_CRASHED,
-    I_KIND,
-    I_LANE,
-    I_VCLASS,
-    I_VID,
-    KIND_CODE,
-    KINDS,
-    gather,
-)
+from roguesim.envs.traffic_arrays import CLASSES, KIND_CODE, KINDS, F, I, gather
 
 # Row codes to names, as arrays (one take per frame instead of a list of strings).
 CLASS_NAMES = np.array(CLASSES)
@@ -82,8 +65,8 @@ def _neighbour_ids(
 
 
 # The array engine's columns a snapshot is made of (gather_rows), in this order.
-ROW_FLOATS = (F_X, F_Y, F_HEADING, F_SPEED, F_ACC, F_LENGTH, F_WIDTH)
-ROW_INTS = (I_VID, I_LANE, I_KIND, I_VCLASS, I_CRASHED)
+ROW_FLOATS = (F.X, F.Y, F.HEADING, F.SPEED, F.ACC, F.LENGTH, F.WIDTH)
+ROW_INTS = (I.VID, I.LANE, I.KIND, I.VCLASS, I.CRASHED)
 
 
 def gather_rows(road: ArrayRoad) -> tuple[np.ndarray, np.ndarray]:

@@ -1,53 +1,112 @@
 """The array engine's traffic state: one row per vehicle, a float table and an int table.
 
-Row 0 is the ego. Columns are named by the module constants below (`F_*` index the float table,
-`I_*` the int table); the compiled kernels (`envs.traffic_kernels`) and the NumPy reference
-(`tests/traffic_oracle.py`, the test oracle) read and write the same layout, so it is defined here once.
+Row 0 is the ego. Columns are named by the constants `F` (float table, `F.X`), `I` (int table,
+`I.LANE`) and `E` (cut-in events): named tuples of indices, which numba compiles in as constants, so
+kernels index the raw tables by name at no cost. The compiled kernels (`envs.traffic_kernels`) and
+the test oracle (`tests/traffic_oracle.py`) read and write the same layout, defined here once.
 Rows are reused: a recycled vehicle takes the row of the one it replaces (with a new vehicle_id).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from roguesim.envs.config import VEHICLE_CLASSES
 
-# ----- float columns --------------------------------------------------------------------------------
-F_X, F_Y, F_HEADING, F_SPEED = 0, 1, 2, 3
-F_ACC, F_STEER = 4, 5  # last applied (clipped) acceleration [m/s2] and steering [rad]
-F_LENGTH, F_WIDTH, F_DIAG = 6, 7, 8
-F_V0, F_VMAX = 9, 10  # desired speed, speed limiter [m/s]
-F_A, F_B, F_ACC_MAX, F_BRAKE_MAX = 11, 12, 13, 14  # IDM a, IDM b (> 0), clip bounds [m/s2]
-F_T, F_S0 = 15, 16  # IDM time gap [s], jam distance [m]
-F_POLITE, F_BIAS, F_ATH, F_SAFE_B, F_RIGHT_LOOK = 17, 18, 19, 20, 21  # MOBIL
-F_LC_DELAY, F_LC_DUR = 22, 23  # [s] between lane-change decisions; lateral move duration
-F_N1_AMP, F_N1_W, F_N1_PH, F_N2_AMP, F_N2_W, F_N2_PH = 24, 25, 26, 27, 28, 29  # lateral sinusoids
-F_CLOCK, F_TIMER = 30, 31  # [s] driver's clock; time since the last lane-change decision
-F_MOVE_START, F_MOVE_FROM, F_MOVE_DUR = 32, 33, 34  # the running lateral move
-F_LATE_B = 35  # tailgating: braking a late approach is planned with [m/s2]; 0 for IDM's s*
-F_CUT_RATE, F_CUT_CLEAR, F_CUT_TGAP, F_CUT_DUR, F_CUT_NEXT = 36, 37, 38, 39, 40
-F_IMPACT_X, F_IMPACT_Y = 41, 42  # pending collision push [m], applied at the next integration
-N_FLOAT = 43
 
-# ----- int columns -----------------------------------------------------------------------------------
-I_ALIVE, I_VID, I_KIND, I_VCLASS = 0, 1, 2, 3
-I_HEAVY, I_HUMAN, I_EXTERNAL = 4, 5, 6  # EXTERNAL: stepped by highway-env (the ego), only mirrored
-I_LANE, I_TARGET, I_MOVE_LANE = 7, 8, 9
-I_CRASHED, I_CUTTING, I_IMPACT = 10, 11, 12
-I_SEED, I_DRAWS = 13, 14  # the vehicle's counter-based random stream (cut-in waits)
-N_INT = 15
+class FloatColumns(NamedTuple):
+    """The float table's columns, by name (`F.X`); numba reads the global `F` as constants."""
 
-# Behaviour codes (I_KIND); the ego is "normal" when on autopilot.
+    X: int
+    Y: int
+    HEADING: int
+    SPEED: int
+    ACC: int  # last applied (clipped) acceleration [m/s2]
+    STEER: int  # last applied (clipped) steering [rad]
+    LENGTH: int
+    WIDTH: int
+    DIAG: int
+    V0: int  # desired speed [m/s]
+    VMAX: int  # speed limiter [m/s]
+    A: int  # IDM a [m/s2]
+    B: int  # IDM b (> 0) [m/s2]
+    ACC_MAX: int  # clip bounds [m/s2]
+    BRAKE_MAX: int
+    T: int  # IDM time gap [s]
+    S0: int  # jam distance [m]
+    POLITE: int  # MOBIL politeness, keep-right bias, threshold, safe braking, right look-ahead
+    BIAS: int
+    ATH: int
+    SAFE_B: int
+    RIGHT_LOOK: int
+    LC_DELAY: int  # [s] between lane-change decisions
+    LC_DUR: int  # [s] lateral move duration
+    N1_AMP: int  # two lateral sinusoids: amplitude [m], angular frequency [1/s], phase
+    N1_W: int
+    N1_PH: int
+    N2_AMP: int
+    N2_W: int
+    N2_PH: int
+    CLOCK: int  # [s] driver's clock
+    TIMER: int  # [s] since the last lane-change decision
+    MOVE_START: int  # the running lateral move: start time, start offset, duration
+    MOVE_FROM: int
+    MOVE_DUR: int
+    LATE_B: int  # tailgating: braking a late approach is planned with [m/s2]; 0 for IDM's s*
+    CUT_RATE: int  # cut-in: rate, clearance, time gap, duration, time of the next attempt
+    CUT_CLEAR: int
+    CUT_TGAP: int
+    CUT_DUR: int
+    CUT_NEXT: int
+    IMPACT_X: int  # pending collision push [m], applied at the next integration
+    IMPACT_Y: int
+
+
+class IntColumns(NamedTuple):
+    """The int table's columns, by name (`I.LANE`)."""
+
+    ALIVE: int
+    VID: int
+    KIND: int
+    VCLASS: int
+    HEAVY: int
+    HUMAN: int
+    EXTERNAL: int  # stepped by highway-env (the ego, user-added vehicles), only mirrored
+    LANE: int
+    TARGET: int
+    MOVE_LANE: int
+    CRASHED: int
+    CUTTING: int
+    IMPACT: int
+    SEED: int  # the vehicle's counter-based random stream (cut-in waits)
+    DRAWS: int
+
+
+class EventColumns(NamedTuple):
+    """The columns of one cut-in event written by the decision kernel (`E.ROW`)."""
+
+    ROW: int
+    FROM: int
+    TO: int
+    GAP_FRONT: int
+    GAP_REAR: int
+    FOLLOWER: int
+    BRAKING: int
+
+
+F = FloatColumns(*range(len(FloatColumns._fields)))
+I = IntColumns(*range(len(IntColumns._fields)))  # noqa: E741 (the int table's columns)
+E = EventColumns(*range(len(EventColumns._fields)))
+N_FLOAT, N_INT, N_EVENT = len(F), len(I), len(E)
+
+# Behaviour codes (I.KIND); the ego is "normal" when on autopilot.
 KINDS: tuple[str, ...] = ("normal", "zigzag", "cutin", "speeding", "tailgating")
 KIND_CODE = {name: k for k, name in enumerate(KINDS)}
-CLASSES: tuple[str, ...] = tuple(VEHICLE_CLASSES)  # class codes (I_VCLASS) to names
+CLASSES: tuple[str, ...] = tuple(VEHICLE_CLASSES)  # class codes (I.VCLASS) to names
 K_CUTIN = KIND_CODE["cutin"]
-
-# Columns of one cut-in event written by the decision kernel.
-E_ROW, E_FROM, E_TO, E_GAP_FRONT, E_GAP_REAR, E_FOLLOWER, E_BRAKING = 0, 1, 2, 3, 4, 5, 6
-N_EVENT = 7
 
 
 @dataclass(frozen=True)
@@ -63,7 +122,7 @@ class RoadGeometry:
 
 
 class TrafficArrays:
-    """The float and int tables of every row, grown on demand; rows with I_ALIVE = 0 are free."""
+    """The float and int tables of every row, grown on demand; rows with I.ALIVE = 0 are free."""
 
     def __init__(self, capacity: int = 128) -> None:
         self.f = np.zeros((capacity, N_FLOAT), dtype=np.float64)
@@ -75,11 +134,11 @@ class TrafficArrays:
 
     def alive_rows(self) -> np.ndarray:
         """Rows in use, in row order (the ego, row 0, first)."""
-        return np.flatnonzero(self.i[:, I_ALIVE])
+        return np.flatnonzero(self.i[:, I.ALIVE])
 
     def free_row(self) -> int:
         """A free row (the table doubles when full); row 0 is kept for the ego."""
-        free = np.flatnonzero(self.i[1:, I_ALIVE] == 0)
+        free = np.flatnonzero(self.i[1:, I.ALIVE] == 0)
         if free.size:
             return int(free[0]) + 1
         old = self.capacity
@@ -94,8 +153,8 @@ class TrafficArrays:
 
     def labels(self, rows: np.ndarray) -> tuple[list[str], list[str]]:
         """(vehicle classes, behaviours) of `rows`, from their codes; row 0, the ego, is "ego"."""
-        classes = [CLASSES[c] for c in self.i[rows, I_VCLASS].tolist()]
-        kinds = self.i[rows, I_KIND].tolist()
+        classes = [CLASSES[c] for c in self.i[rows, I.VCLASS].tolist()]
+        kinds = self.i[rows, I.KIND].tolist()
         return classes, ["ego" if r == 0 else KINDS[k] for r, k in zip(rows.tolist(), kinds)]
 
 

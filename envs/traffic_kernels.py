@@ -30,69 +30,7 @@ from highway_env.vehicle.controller import ControlledVehicle  # noqa: E402
 from numba import njit  # noqa: E402
 
 from roguesim.envs import drivers  # noqa: E402
-from roguesim.envs.traffic_arrays import (  # noqa: E402
-    E_BRAKING,
-    E_FOLLOWER,
-    E_FROM,
-    E_GAP_FRONT,
-    E_GAP_REAR,
-    E_ROW,
-    E_TO,
-    F_A,
-    F_ACC,
-    F_ACC_MAX,
-    F_ATH,
-    F_B,
-    F_BIAS,
-    F_BRAKE_MAX,
-    F_CLOCK,
-    F_CUT_CLEAR,
-    F_CUT_DUR,
-    F_CUT_NEXT,
-    F_CUT_TGAP,
-    F_DIAG,
-    F_HEADING,
-    F_IMPACT_X,
-    F_IMPACT_Y,
-    F_LATE_B,
-    F_LC_DELAY,
-    F_LC_DUR,
-    F_LENGTH,
-    F_MOVE_DUR,
-    F_MOVE_FROM,
-    F_MOVE_START,
-    F_N1_AMP,
-    F_N1_PH,
-    F_N1_W,
-    F_N2_AMP,
-    F_N2_PH,
-    F_N2_W,
-    F_POLITE,
-    F_RIGHT_LOOK,
-    F_S0,
-    F_SAFE_B,
-    F_SPEED,
-    F_STEER,
-    F_T,
-    F_TIMER,
-    F_V0,
-    F_VMAX,
-    F_WIDTH,
-    F_X,
-    F_Y,
-    I_ALIVE,
-    I_CRASHED,
-    I_CUTTING,
-    I_EXTERNAL,
-    I_HEAVY,
-    I_HUMAN,
-    I_IMPACT,
-    I_KIND,
-    I_LANE,
-    I_MOVE_LANE,
-    I_TARGET,
-    K_CUTIN,
-)
+from roguesim.envs.traffic_arrays import K_CUTIN, E, F, I  # noqa: E402
 
 # highway-env's ControlledVehicle gains and limits (envs.drivers steers with the same law), and
 # the drivers' constants: plain floats here, which numba compiles in as constants.
@@ -117,31 +55,31 @@ min_jerk = njit(cache=True)(drivers.min_jerk)
 def gap_ratio(f, p, v, v_front, gap):
     """s*/s with driver `p`'s parameters (a tailgater plans a late, kinematic approach)."""
     dv = v - v_front
-    late = f[p, F_LATE_B]
+    late = f[p, F.LATE_B]
     if late > 0.0:
-        dynamic = v * f[p, F_T] + (dv * dv / (2.0 * late) if dv > 0.0 else 0.0)
+        dynamic = v * f[p, F.T] + (dv * dv / (2.0 * late) if dv > 0.0 else 0.0)
     else:
-        dynamic = v * f[p, F_T] + v * dv / (2.0 * math.sqrt(f[p, F_A] * f[p, F_B]))
-    s_star = f[p, F_S0] + (dynamic if dynamic > 0.0 else 0.0)
+        dynamic = v * f[p, F.T] + v * dv / (2.0 * math.sqrt(f[p, F.A] * f[p, F.B]))
+    s_star = f[p, F.S0] + (dynamic if dynamic > 0.0 else 0.0)
     return s_star / (gap if gap > 0.1 else 0.1)
 
 
 @njit(cache=True)
 def idm(f, p, r, lead):
     """IIDM acceleration of row `r` behind row `lead` (-1: free road) with driver `p`'s parameters."""
-    v = max(f[r, F_SPEED], 0.0)
-    v0 = max(f[r, F_V0], 0.0)
+    v = max(f[r, F.SPEED], 0.0)
+    v0 = max(f[r, F.V0], 0.0)
     v0 = v0 if v0 > 1e-2 else 1e-2
-    a, b = f[p, F_A], f[p, F_B]
+    a, b = f[p, F.A], f[p, F.B]
     if lead < 0:
         return iidm(v, v0, 0.0, a, b)
-    gap = f[lead, F_X] - f[r, F_X] - (f[r, F_LENGTH] + f[lead, F_LENGTH]) / 2
-    acc = iidm(v, v0, gap_ratio(f, p, v, f[lead, F_SPEED], gap), a, b)
-    dv = v - f[lead, F_SPEED]
+    gap = f[lead, F.X] - f[r, F.X] - (f[r, F.LENGTH] + f[lead, F.LENGTH]) / 2
+    acc = iidm(v, v0, gap_ratio(f, p, v, f[lead, F.SPEED], gap), a, b)
+    dv = v - f[lead, F.SPEED]
     if dv > 0.0:
         # Emergency layer: at least the constant deceleration that stops the closing before the gap
         # shrinks to EMERGENCY_GAP behind a leader that keeps braking as it does now.
-        lead_acc = f[lead, F_ACC] if f[lead, F_ACC] < 0.0 else 0.0
+        lead_acc = f[lead, F.ACC] if f[lead, F.ACC] < 0.0 else 0.0
         room = gap - EMERGENCY_GAP
         need = lead_acc - dv * dv / (2.0 * (room if room > 0.1 else 0.1))
         if need < -b and need < acc:
@@ -153,7 +91,7 @@ def idm(f, p, r, lead):
 def follower_acc(f, i, asker, r, lead):
     """IDM of row `r` behind `lead`, judged with r's own parameters when r is a human driver (the
     asker's otherwise, as highway-env's IDMVehicle.acceleration does for a non-IDM ego)."""
-    return idm(f, r if i[r, I_HUMAN] else asker, r, lead)
+    return idm(f, r if i[r, I.HUMAN] else asker, r, lead)
 
 
 # ----- neighbours ----------------------------------------------------------------------------------------
@@ -167,9 +105,9 @@ def lane_members(f, i, lanes, width):
     counts = np.zeros(lanes, np.int64)
     half = width / 2 + LANE_MARGIN
     for r in range(n):
-        if i[r, I_ALIVE] == 0:
+        if i[r, I.ALIVE] == 0:
             continue
-        y = f[r, F_Y]
+        y = f[r, F.Y]
         for k in range(lanes):
             if abs(y - k * width) <= half:
                 members[k, counts[k]] = r
@@ -179,7 +117,7 @@ def lane_members(f, i, lanes, width):
         c = counts[k]
         xs = np.empty(c)
         for j in range(c):
-            xs[j] = f[members[k, j], F_X]
+            xs[j] = f[members[k, j], F.X]
         order = np.argsort(xs, kind="mergesort")
         rows = members[k, :c].copy()
         for j in range(c):
@@ -192,7 +130,7 @@ def lane_members(f, i, lanes, width):
 def neighbours(f, members, k, r):
     """(leader, follower) rows of row r in lane k (-1 where there is none); `members` is the
     (rows, counts, x) triple of lane_members."""
-    return neighbours_at(members, k, f[r, F_X], r)
+    return neighbours_at(members, k, f[r, F.X], r)
 
 
 @njit(cache=True)
@@ -231,7 +169,7 @@ def neighbours_at(members, k, s, r):
 @njit(cache=True)
 def bumper_gap(f, back, front):
     """Bumper-to-bumper distance from row `back` to row `front` along x [m]."""
-    return f[front, F_X] - f[back, F_X] - (f[back, F_LENGTH] + f[front, F_LENGTH]) / 2
+    return f[front, F.X] - f[back, F.X] - (f[back, F.LENGTH] + f[front, F.LENGTH]) / 2
 
 
 # ----- lane changes --------------------------------------------------------------------------------------
@@ -242,12 +180,12 @@ def safe_in(f, i, members, r, k, braking):
     """HumanDriver._safe_in: room in lane k; neither r nor its new follower brakes harder than `braking`."""
     front, rear = neighbours(f, members, k, r)
     if front >= 0:
-        if bumper_gap(f, r, front) < f[r, F_S0]:
+        if bumper_gap(f, r, front) < f[r, F.S0]:
             return False
         if idm(f, r, r, front) < -braking:
             return False
     if rear >= 0:
-        if bumper_gap(f, rear, r) < f[r, F_S0]:
+        if bumper_gap(f, rear, r) < f[r, F.S0]:
             return False
         if follower_acc(f, i, r, rear, r) < -braking:
             return False
@@ -257,39 +195,39 @@ def safe_in(f, i, members, r, k, braking):
 @njit(cache=True)
 def mobil_margin(f, i, members, r, k):
     """HumanDriver.mobil_margin: MOBIL incentive minus the keep-right threshold (NaN: not allowed)."""
-    if i[r, I_HEAVY] and k == 0:
+    if i[r, I.HEAVY] and k == 0:
         return np.nan
-    if not safe_in(f, i, members, r, k, f[r, F_SAFE_B]):
+    if not safe_in(f, i, members, r, k, f[r, F.SAFE_B]):
         return np.nan
     new_front, new_rear = neighbours(f, members, k, r)
-    old_front, old_rear = neighbours(f, members, i[r, I_LANE], r)
+    old_front, old_rear = neighbours(f, members, i[r, I.LANE], r)
     gain = idm(f, r, r, new_front) - idm(f, r, r, old_front)
-    p = f[r, F_POLITE]
+    p = f[r, F.POLITE]
     if new_rear >= 0:
         gain += p * (follower_acc(f, i, r, new_rear, r) - follower_acc(f, i, r, new_rear, new_front))
     if old_rear >= 0:
         gain += p * (follower_acc(f, i, r, old_rear, old_front) - follower_acc(f, i, r, old_rear, r))
-    if k > i[r, I_LANE]:
-        if new_front >= 0 and f[new_front, F_SPEED] < f[r, F_SPEED]:
-            if bumper_gap(f, r, new_front) < f[r, F_RIGHT_LOOK] * (f[r, F_SPEED] - f[new_front, F_SPEED]):
+    if k > i[r, I.LANE]:
+        if new_front >= 0 and f[new_front, F.SPEED] < f[r, F.SPEED]:
+            if bumper_gap(f, r, new_front) < f[r, F.RIGHT_LOOK] * (f[r, F.SPEED] - f[new_front, F.SPEED]):
                 return np.nan  # would only have to pull out again
-        return gain - f[r, F_ATH] + f[r, F_BIAS]
-    return gain - f[r, F_ATH] - f[r, F_BIAS]
+        return gain - f[r, F.ATH] + f[r, F.BIAS]
+    return gain - f[r, F.ATH] - f[r, F.BIAS]
 
 
 @njit(cache=True)
 def merge_conflict(f, i, members, lanes, targets, r, k, ahead_only):
     """A vehicle two lanes over heading into lane k within 30 m or 2 s of r (ahead only: it goes first)."""
-    far = 2 * k - i[r, I_LANE]
+    far = 2 * k - i[r, I.LANE]
     if far < 0 or far >= lanes:
         return False
-    reach = max(30.0, 2.0 * f[r, F_SPEED])
+    reach = max(30.0, 2.0 * f[r, F.SPEED])
     front, rear = neighbours(f, members, far, r)
     for other in (front, rear):
         if other < 0 or targets[other] != k:
             continue
-        d = f[other, F_X] - f[r, F_X]
-        if abs(d) - (f[r, F_LENGTH] + f[other, F_LENGTH]) / 2 < reach and (d > 0 or not ahead_only):
+        d = f[other, F.X] - f[r, F.X]
+        if abs(d) - (f[r, F.LENGTH] + f[other, F.LENGTH]) / 2 < reach and (d > 0 or not ahead_only):
             return True
     return False
 
@@ -297,11 +235,11 @@ def merge_conflict(f, i, members, lanes, targets, r, k, ahead_only):
 @njit(cache=True)
 def human_lane_policy(f, i, members, lanes, targets, r):
     """HumanDriver.change_lane_policy: the target lane after this tick's decision."""
-    t = f[r, F_CLOCK]
-    lane, target = i[r, I_LANE], targets[r]
-    if t - f[r, F_MOVE_START] < f[r, F_MOVE_DUR]:
+    t = f[r, F.CLOCK]
+    lane, target = i[r, I.LANE], targets[r]
+    if t - f[r, F.MOVE_START] < f[r, F.MOVE_DUR]:
         if lane != target:
-            still_safe = safe_in(f, i, members, r, target, f[r, F_BRAKE_MAX] / 2) and not (
+            still_safe = safe_in(f, i, members, r, target, f[r, F.BRAKE_MAX] / 2) and not (
                 merge_conflict(f, i, members, lanes, targets, r, target, True)
             )
             if not still_safe:
@@ -309,14 +247,14 @@ def human_lane_policy(f, i, members, lanes, targets, r):
         return target
     if lane != target:
         return target
-    if not f[r, F_LC_DELAY] < f[r, F_TIMER]:
+    if not f[r, F.LC_DELAY] < f[r, F.TIMER]:
         return target
-    f[r, F_TIMER] = 0.0
-    if f[r, F_SPEED] < 1.0:
+    f[r, F.TIMER] = 0.0
+    if f[r, F.SPEED] < 1.0:
         return target
     best, best_margin = -1, 0.0
     for k in (lane - 1, lane + 1):
-        if k < 0 or k >= lanes or (i[r, I_HEAVY] and k == 0):
+        if k < 0 or k >= lanes or (i[r, I.HEAVY] and k == 0):
             continue
         if merge_conflict(f, i, members, lanes, targets, r, k, False):
             continue
@@ -330,24 +268,24 @@ def human_lane_policy(f, i, members, lanes, targets, r):
 def cut_in(f, i, members, lanes, r, events, n_events):
     """CutInBehaviour._cut_in: the adjacent-lane gap MOBIL refuses whose follower would reach r soonest,
     or -1. Writes the event at events[n_events]."""
-    lane = i[r, I_LANE]
-    speed = f[r, F_SPEED]
+    lane = i[r, I.LANE]
+    speed = f[r, F.SPEED]
     best, best_urgency = -1, np.inf
     best_front_gap = best_rear_gap = 0.0
     best_rear = -1
     for k in (lane - 1, lane + 1):
-        if k < 0 or k >= lanes or (i[r, I_HEAVY] and k == 0):
+        if k < 0 or k >= lanes or (i[r, I.HEAVY] and k == 0):
             continue
         front, rear = neighbours(f, members, k, r)
         gap_front = bumper_gap(f, r, front) if front >= 0 else np.inf
         gap_rear = bumper_gap(f, rear, r) if rear >= 0 else np.inf
-        v_rear = f[rear, F_SPEED] if rear >= 0 else 0.0
-        if gap_front < max(f[r, F_CUT_CLEAR], f[r, F_CUT_TGAP] * speed):
+        v_rear = f[rear, F.SPEED] if rear >= 0 else 0.0
+        if gap_front < max(f[r, F.CUT_CLEAR], f[r, F.CUT_TGAP] * speed):
             continue
-        if gap_rear < max(f[r, F_CUT_CLEAR], f[r, F_CUT_TGAP] * v_rear):
+        if gap_rear < max(f[r, F.CUT_CLEAR], f[r, F.CUT_TGAP] * v_rear):
             continue
         closing = v_rear - speed
-        brake = f[rear, F_BRAKE_MAX] if rear >= 0 else 6.0
+        brake = f[rear, F.BRAKE_MAX] if rear >= 0 else 6.0
         room = gap_rear - 1.0
         if closing > 0 and (room <= 0.0 or closing * closing / (2 * room) > 0.7 * brake):
             continue  # the follower could not stop in time
@@ -363,9 +301,9 @@ def cut_in(f, i, members, lanes, r, events, n_events):
     if best < 0:
         return -1
     e = events[n_events]
-    e[E_ROW], e[E_FROM], e[E_TO] = r, lane, best
-    e[E_GAP_FRONT], e[E_GAP_REAR], e[E_FOLLOWER] = best_front_gap, best_rear_gap, best_rear
-    e[E_BRAKING] = follower_acc(f, i, r, best_rear, r) if best_rear >= 0 else 0.0
+    e[E.ROW], e[E.FROM], e[E.TO] = r, lane, best
+    e[E.GAP_FRONT], e[E.GAP_REAR], e[E.FOLLOWER] = best_front_gap, best_rear_gap, best_rear
+    e[E.BRAKING] = follower_acc(f, i, r, best_rear, r) if best_rear >= 0 else 0.0
     return best
 
 
@@ -375,16 +313,16 @@ def cut_in(f, i, members, lanes, r, events, n_events):
 @njit(cache=True)
 def lateral_reference(f, r):
     """Offset from the target lane's centre [m] row r steers to, and its rate [m/s]."""
-    t = f[r, F_CLOCK]
-    a1 = f[r, F_N1_W] * t + f[r, F_N1_PH]
-    a2 = f[r, F_N2_W] * t + f[r, F_N2_PH]
-    offset = f[r, F_N1_AMP] * math.sin(a1) + f[r, F_N2_AMP] * math.sin(a2)
-    rate = f[r, F_N1_AMP] * f[r, F_N1_W] * math.cos(a1) + f[r, F_N2_AMP] * f[r, F_N2_W] * math.cos(a2)
-    u = (t - f[r, F_MOVE_START]) / f[r, F_MOVE_DUR]
+    t = f[r, F.CLOCK]
+    a1 = f[r, F.N1_W] * t + f[r, F.N1_PH]
+    a2 = f[r, F.N2_W] * t + f[r, F.N2_PH]
+    offset = f[r, F.N1_AMP] * math.sin(a1) + f[r, F.N2_AMP] * math.sin(a2)
+    rate = f[r, F.N1_AMP] * f[r, F.N1_W] * math.cos(a1) + f[r, F.N2_AMP] * f[r, F.N2_W] * math.cos(a2)
+    u = (t - f[r, F.MOVE_START]) / f[r, F.MOVE_DUR]
     if u < 1.0:
         ramp, slope = min_jerk(u)
-        offset += f[r, F_MOVE_FROM] * (1.0 - ramp)
-        rate -= f[r, F_MOVE_FROM] * slope / f[r, F_MOVE_DUR]
+        offset += f[r, F.MOVE_FROM] * (1.0 - ramp)
+        rate -= f[r, F.MOVE_FROM] * slope / f[r, F.MOVE_DUR]
     return offset, rate
 
 
@@ -396,25 +334,25 @@ def clip(x, lo, hi):
 @njit(cache=True)
 def steering(f, i, width, r, target):
     """HumanDriver.steering_control towards lane `target` (starts a new lateral move when it changed)."""
-    lateral = f[r, F_Y] - target * width
-    if target != i[r, I_MOVE_LANE]:
-        aborted = f[r, F_CLOCK] - f[r, F_MOVE_START] < f[r, F_MOVE_DUR]
-        i[r, I_MOVE_LANE] = target
-        f[r, F_MOVE_START] = f[r, F_CLOCK]
+    lateral = f[r, F.Y] - target * width
+    if target != i[r, I.MOVE_LANE]:
+        aborted = f[r, F.CLOCK] - f[r, F.MOVE_START] < f[r, F.MOVE_DUR]
+        i[r, I.MOVE_LANE] = target
+        f[r, F.MOVE_START] = f[r, F.CLOCK]
         if aborted:
-            f[r, F_MOVE_DUR] = ABORT_DURATION
+            f[r, F.MOVE_DUR] = ABORT_DURATION
         else:
-            f[r, F_MOVE_DUR] = f[r, F_CUT_DUR] if i[r, I_CUTTING] else f[r, F_LC_DUR]
-        f[r, F_MOVE_FROM] = 0.0
-        f[r, F_MOVE_FROM] = lateral - lateral_reference(f, r)[0]
+            f[r, F.MOVE_DUR] = f[r, F.CUT_DUR] if i[r, I.CUTTING] else f[r, F.LC_DUR]
+        f[r, F.MOVE_FROM] = 0.0
+        f[r, F.MOVE_FROM] = lateral - lateral_reference(f, r)[0]
     offset, rate = lateral_reference(f, r)
     command = -KP_LATERAL * (lateral - offset) + rate
-    v = f[r, F_SPEED]
+    v = f[r, F.SPEED]
     speed = v if abs(v) > 1e-2 else (1e-2 if v >= 0 else -1e-2)
     heading_command = math.asin(clip(command / speed, -1.0, 1.0))
     heading_ref = clip(heading_command, -math.pi / 4, math.pi / 4)
-    error = (heading_ref - f[r, F_HEADING] + math.pi) % (2 * math.pi) - math.pi
-    slip = math.asin(clip(f[r, F_LENGTH] / 2 / speed * (KP_HEADING * error), -1.0, 1.0))
+    error = (heading_ref - f[r, F.HEADING] + math.pi) % (2 * math.pi) - math.pi
+    slip = math.asin(clip(f[r, F.LENGTH] / 2 / speed * (KP_HEADING * error), -1.0, 1.0))
     return clip(math.atan(2 * math.tan(slip)), -MAX_STEERING, MAX_STEERING)
 
 
@@ -424,47 +362,47 @@ def steering(f, i, width, r, target):
 @njit(cache=True)
 def decide(f, i, lanes, width, events):
     """Every kernel-driven row's target lane, steering and acceleration; returns the cut-in events
-    written to `events` (a cut-in leaves F_CUT_NEXT at inf: the caller draws the next wait)."""
+    written to `events` (a cut-in leaves F.CUT_NEXT at inf: the caller draws the next wait)."""
     n = f.shape[0]
     members = lane_members(f, i, lanes, width)
-    targets = i[:, I_TARGET].copy()  # everyone decides on the targets as they were
+    targets = i[:, I.TARGET].copy()  # everyone decides on the targets as they were
     new_target = targets.copy()
-    new_acc = f[:, F_ACC].copy()
-    new_steer = f[:, F_STEER].copy()
+    new_acc = f[:, F.ACC].copy()
+    new_steer = f[:, F.STEER].copy()
     n_events = 0
     for r in range(n):
-        if i[r, I_ALIVE] == 0 or i[r, I_EXTERNAL] or i[r, I_CRASHED]:
+        if i[r, I.ALIVE] == 0 or i[r, I.EXTERNAL] or i[r, I.CRASHED]:
             continue
         target = -1
-        if i[r, I_KIND] == K_CUTIN:
-            t = f[r, F_CLOCK]
-            moving = t - f[r, F_MOVE_START] < f[r, F_MOVE_DUR]
-            if i[r, I_CUTTING]:
+        if i[r, I.KIND] == K_CUTIN:
+            t = f[r, F.CLOCK]
+            moving = t - f[r, F.MOVE_START] < f[r, F.MOVE_DUR]
+            if i[r, I.CUTTING]:
                 if moving:
                     target = targets[r]  # committed: no abort
                 else:
-                    i[r, I_CUTTING] = 0
-            if target < 0 and not moving and t >= f[r, F_CUT_NEXT]:
-                k = cut_in(f, i, members, lanes, r, events, n_events) if f[r, F_SPEED] >= 1 else -1
+                    i[r, I.CUTTING] = 0
+            if target < 0 and not moving and t >= f[r, F.CUT_NEXT]:
+                k = cut_in(f, i, members, lanes, r, events, n_events) if f[r, F.SPEED] >= 1 else -1
                 if k >= 0:
                     n_events += 1
-                    i[r, I_CUTTING] = 1
-                    f[r, F_CUT_NEXT] = np.inf
+                    i[r, I.CUTTING] = 1
+                    f[r, F.CUT_NEXT] = np.inf
                     target = k
                 else:
-                    f[r, F_CUT_NEXT] = t + 1.0  # no gap now: look again in a second
+                    f[r, F.CUT_NEXT] = t + 1.0  # no gap now: look again in a second
         if target < 0:
             target = human_lane_policy(f, i, members, lanes, targets, r)
         new_target[r] = target
         new_steer[r] = steering(f, i, width, r, target)
-        lane = i[r, I_LANE]
+        lane = i[r, I.LANE]
         acc = idm(f, r, r, neighbours(f, members, lane, r)[0])
         if lane != target:
             acc = min(acc, idm(f, r, r, neighbours(f, members, target, r)[0]))
-        new_acc[r] = clip(acc, -f[r, F_BRAKE_MAX], f[r, F_ACC_MAX])
-    i[:, I_TARGET] = new_target
-    f[:, F_ACC] = new_acc
-    f[:, F_STEER] = new_steer
+        new_acc[r] = clip(acc, -f[r, F.BRAKE_MAX], f[r, F.ACC_MAX])
+    i[:, I.TARGET] = new_target
+    f[:, F.ACC] = new_acc
+    f[:, F.STEER] = new_steer
     return n_events
 
 
@@ -472,37 +410,37 @@ def decide(f, i, lanes, width, events):
 def move(f, i, lanes, width, dt):
     """Vehicle.step for every kernel-driven row: clip the action, bicycle model, pending impact, lane."""
     for r in range(f.shape[0]):
-        if i[r, I_ALIVE] == 0 or i[r, I_EXTERNAL]:
+        if i[r, I.ALIVE] == 0 or i[r, I.EXTERNAL]:
             continue
-        v = f[r, F_SPEED]
-        acc, steer = f[r, F_ACC], f[r, F_STEER]
-        if i[r, I_CRASHED]:
+        v = f[r, F.SPEED]
+        acc, steer = f[r, F.ACC], f[r, F.STEER]
+        if i[r, I.CRASHED]:
             steer, acc = 0.0, -v
-        if v > f[r, F_VMAX]:
-            acc = min(acc, f[r, F_VMAX] - v)
+        if v > f[r, F.VMAX]:
+            acc = min(acc, f[r, F.VMAX] - v)
         elif v < 0.0:
             acc = max(acc, -v)
-        f[r, F_ACC], f[r, F_STEER] = acc, steer
+        f[r, F.ACC], f[r, F.STEER] = acc, steer
         beta = math.atan(0.5 * math.tan(steer))
-        h = f[r, F_HEADING]
-        f[r, F_X] += v * math.cos(h + beta) * dt
-        f[r, F_Y] += v * math.sin(h + beta) * dt
-        if i[r, I_IMPACT]:
-            f[r, F_X] += f[r, F_IMPACT_X]
-            f[r, F_Y] += f[r, F_IMPACT_Y]
-            f[r, F_IMPACT_X] = f[r, F_IMPACT_Y] = 0.0
-            i[r, I_IMPACT] = 0
-            i[r, I_CRASHED] = 1
-        f[r, F_HEADING] = h + v * math.sin(beta) / (f[r, F_LENGTH] / 2) * dt
-        f[r, F_SPEED] = v + acc * dt
-        f[r, F_CLOCK] += dt
-        f[r, F_TIMER] += dt
-        y, best, best_d = f[r, F_Y], 0, np.inf
+        h = f[r, F.HEADING]
+        f[r, F.X] += v * math.cos(h + beta) * dt
+        f[r, F.Y] += v * math.sin(h + beta) * dt
+        if i[r, I.IMPACT]:
+            f[r, F.X] += f[r, F.IMPACT_X]
+            f[r, F.Y] += f[r, F.IMPACT_Y]
+            f[r, F.IMPACT_X] = f[r, F.IMPACT_Y] = 0.0
+            i[r, I.IMPACT] = 0
+            i[r, I.CRASHED] = 1
+        f[r, F.HEADING] = h + v * math.sin(beta) / (f[r, F.LENGTH] / 2) * dt
+        f[r, F.SPEED] = v + acc * dt
+        f[r, F.CLOCK] += dt
+        f[r, F.TIMER] += dt
+        y, best, best_d = f[r, F.Y], 0, np.inf
         for k in range(lanes):
             d = abs(y - k * width)
             if d < best_d:
                 best, best_d = k, d
-        i[r, I_LANE] = best
+        i[r, I.LANE] = best
 
 
 @njit(cache=True)
@@ -562,17 +500,17 @@ def polygons_intersecting(pa, pb, dax, day, dbx, dby, ca, cb):
 @njit(cache=True)
 def collide(f, i, dt):
     """Road.step's collision pass over every pair that can touch; returns how many rows crashed."""
-    rows = np.flatnonzero(i[:, I_ALIVE])
+    rows = np.flatnonzero(i[:, I.ALIVE])
     n = rows.size
     if n < 2:
         return 0
-    xs = f[rows, F_X]
+    xs = f[rows, F.X]
     order = rows[np.argsort(xs, kind="mergesort")]
     reach = COLLISION_MARGIN
     diag_max = speed_max = 0.0
     for r in rows:
-        diag_max = max(diag_max, f[r, F_DIAG])
-        speed_max = max(speed_max, abs(f[r, F_SPEED]))
+        diag_max = max(diag_max, f[r, F.DIAG])
+        speed_max = max(speed_max, abs(f[r, F.SPEED]))
     reach += diag_max + speed_max * dt
     pairs = np.empty((4 * n, 2), np.int64)
     found = 0
@@ -580,13 +518,13 @@ def collide(f, i, dt):
         ra = order[a]
         for b in range(a + 1, n):
             rb = order[b]
-            if f[rb, F_X] - f[ra, F_X] > reach:
+            if f[rb, F.X] - f[ra, F.X] > reach:
                 break
             p, q = min(ra, rb), max(ra, rb)
-            dx, dy = f[q, F_X] - f[p, F_X], f[q, F_Y] - f[p, F_Y]
+            dx, dy = f[q, F.X] - f[p, F.X], f[q, F.Y] - f[p, F.Y]
             if abs(dy) > reach:
                 continue
-            if math.sqrt(dx * dx + dy * dy) > (f[p, F_DIAG] + f[q, F_DIAG]) / 2 + f[p, F_SPEED] * dt:
+            if math.sqrt(dx * dx + dy * dy) > (f[p, F.DIAG] + f[q, F.DIAG]) / 2 + f[p, F.SPEED] * dt:
                 continue
             if found == pairs.shape[0]:
                 pairs = np.concatenate((pairs, np.empty_like(pairs)))
@@ -599,9 +537,9 @@ def collide(f, i, dt):
     crashed = 0
     for k in np.argsort(keys):
         p, q = pairs[k, 0], pairs[k, 1]
-        pa = _corners(f[p, F_X], f[p, F_Y], f[p, F_HEADING], f[p, F_LENGTH], f[p, F_WIDTH])
-        pb = _corners(f[q, F_X], f[q, F_Y], f[q, F_HEADING], f[q, F_LENGTH], f[q, F_WIDTH])
-        vp, hp, vq, hq = f[p, F_SPEED], f[p, F_HEADING], f[q, F_SPEED], f[q, F_HEADING]
+        pa = _corners(f[p, F.X], f[p, F.Y], f[p, F.HEADING], f[p, F.LENGTH], f[p, F.WIDTH])
+        pb = _corners(f[q, F.X], f[q, F.Y], f[q, F.HEADING], f[q, F.LENGTH], f[q, F.WIDTH])
+        vp, hp, vq, hq = f[p, F.SPEED], f[p, F.HEADING], f[q, F.SPEED], f[q, F.HEADING]
         hit, will, tx, ty = polygons_intersecting(
             pa,
             pb,
@@ -609,14 +547,14 @@ def collide(f, i, dt):
             vp * math.sin(hp) * dt,
             vq * math.cos(hq) * dt,
             vq * math.sin(hq) * dt,
-            (f[p, F_X], f[p, F_Y]),
-            (f[q, F_X], f[q, F_Y]),
+            (f[p, F.X], f[p, F.Y]),
+            (f[q, F.X], f[q, F.Y]),
         )
         if will:
-            f[p, F_IMPACT_X], f[p, F_IMPACT_Y] = tx / 2, ty / 2
-            f[q, F_IMPACT_X], f[q, F_IMPACT_Y] = -tx / 2, -ty / 2
-            i[p, I_IMPACT] = i[q, I_IMPACT] = 1
+            f[p, F.IMPACT_X], f[p, F.IMPACT_Y] = tx / 2, ty / 2
+            f[q, F.IMPACT_X], f[q, F.IMPACT_Y] = -tx / 2, -ty / 2
+            i[p, I.IMPACT] = i[q, I.IMPACT] = 1
         if hit:
-            crashed += (1 - i[p, I_CRASHED]) + (1 - i[q, I_CRASHED])
-            i[p, I_CRASHED] = i[q, I_CRASHED] = 1
+            crashed += (1 - i[p, I.CRASHED]) + (1 - i[q, I.CRASHED])
+            i[p, I.CRASHED] = i[q, I.CRASHED] = 1
     return crashed

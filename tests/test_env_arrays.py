@@ -16,7 +16,7 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim import envs
 from roguesim.envs.array_road import ArrayRoad, VehicleGone, VehicleView
-from roguesim.envs.traffic_arrays import F_ACC, F_SPEED, F_X, F_Y, I_ALIVE, I_CRASHED, I_LANE, I_TARGET, I_VID
+from roguesim.envs.traffic_arrays import F, I
 from roguesim.envs.traffic_kernels import lane_members, neighbours
 
 BASE = {"prediction": False, "duration": 1000}
@@ -115,7 +115,7 @@ def test_highway_env_action_types_drive_the_ego(action, act):
         env.step(act)
     assert env.vehicle.position[0] > x0 + 10.0
     # Row 0 mirrors the ego for the traffic.
-    assert env.road.traffic.f[0, F_X] == pytest.approx(env.vehicle.position[0])
+    assert env.road.traffic.f[0, F.X] == pytest.approx(env.vehicle.position[0])
 
 
 def test_the_traffic_brakes_behind_a_braking_ego():
@@ -127,12 +127,12 @@ def test_the_traffic_brakes_behind_a_braking_ego():
     members = lane_members(road.traffic.f, road.traffic.i, 1, 4.0)
     _, rear = neighbours(road.traffic.f, members, 0, 0)
     assert rear > 0
-    v0 = road.traffic.f[rear, F_SPEED]
+    v0 = road.traffic.f[rear, F.SPEED]
     for _ in range(40):  # hard braking for 2 s
         env.step(np.array([-1.0, 0.0], dtype=np.float32))
     assert env.vehicle.speed < 20.0
-    assert road.traffic.f[rear, F_SPEED] < v0 - 3.0
-    assert not road.traffic.i[rear, I_CRASHED]
+    assert road.traffic.f[rear, F.SPEED] < v0 - 3.0
+    assert not road.traffic.i[rear, I.CRASHED]
 
 
 def test_a_vehicle_driven_into_the_ego_crashes_it_and_ends_the_episode():
@@ -140,11 +140,11 @@ def test_a_vehicle_driven_into_the_ego_crashes_it_and_ends_the_episode():
     env.reset(seed=0)
     t = env.road.traffic
     row = int(t.alive_rows()[1])
-    t.f[row, F_X], t.f[row, F_Y] = env.vehicle.position[0] + 2.0, env.vehicle.position[1]
+    t.f[row, F.X], t.f[row, F.Y] = env.vehicle.position[0] + 2.0, env.vehicle.position[1]
     _, _, terminated, _, info = env.step(1)
     assert env.vehicle.crashed and terminated
-    assert t.i[row, I_CRASHED]
-    assert {r["vehicle_id"] for r in info["collisions"]} >= {0, int(t.i[row, I_VID])}
+    assert t.i[row, I.CRASHED]
+    assert {r["vehicle_id"] for r in info["collisions"]} >= {0, int(t.i[row, I.VID])}
 
 
 @pytest.mark.parametrize("clear_after", [2.0, None])
@@ -153,13 +153,13 @@ def test_wrecks_are_towed_after_wreck_clear_time(clear_after):
     env.reset(seed=0)
     t = env.road.traffic
     a, b = (int(r) for r in t.alive_rows()[1:3])
-    t.f[b, F_X], t.f[b, F_Y] = t.f[a, F_X] + 1.0, t.f[a, F_Y]
+    t.f[b, F.X], t.f[b, F.Y] = t.f[a, F.X] + 1.0, t.f[a, F.Y]
     env.step(1)
-    wrecked = {int(t.i[a, I_VID]), int(t.i[b, I_VID])}
-    assert t.i[a, I_CRASHED] and t.i[b, I_CRASHED]
+    wrecked = {int(t.i[a, I.VID]), int(t.i[b, I.VID])}
+    assert t.i[a, I.CRASHED] and t.i[b, I.CRASHED]
     for _ in range(3 * 20):
         env.step(1)
-    on_road = set(t.i[t.alive_rows(), I_VID].tolist())
+    on_road = set(t.i[t.alive_rows(), I.VID].tolist())
     assert wrecked <= on_road if clear_after is None else not wrecked & on_road
     assert len(t.alive_rows()) == 101  # replaced: the count stays
     assert wrecked <= {r["vehicle_id"] for r in env.collisions}
@@ -188,12 +188,12 @@ def test_views_are_live_and_fail_clearly_once_their_vehicle_is_gone():
     env.step(1)
     # Held across a step, the view follows its vehicle (its row, read when asked).
     assert not np.array_equal(view.position, before)
-    assert view.position.tolist() == t.f[row, [F_X, F_Y]].tolist() and view.speed == t.f[row, F_SPEED]
+    assert view.position.tolist() == t.f[row, [F.X, F.Y]].tolist() and view.speed == t.f[row, F.SPEED]
     assert road.view(row) is view and view in road.vehicles  # one view per vehicle
-    t.f[row, F_X] += 5000.0  # far beyond the stretch: recycled at the next check (every 0.25 s)
+    t.f[row, F.X] += 5000.0  # far beyond the stretch: recycled at the next check (every 0.25 s)
     for _ in range(10):
         env.step(1)
-    assert t.i[row, I_ALIVE] and t.i[row, I_VID] != vid  # the row holds a new vehicle
+    assert t.i[row, I.ALIVE] and t.i[row, I.VID] != vid  # the row holds a new vehicle
     assert not view.alive and road.view(row) is not view
     with pytest.raises(VehicleGone, match=f"vehicle {vid} has left the road"):
         _ = view.position
@@ -212,31 +212,31 @@ def test_highway_env_vehicles_added_to_the_road_are_seen_by_the_traffic():
     rows = [int(r) for r in t.alive_rows()[1:]]
     # A follower with at least 60 m free ahead in its lane: a stopped car goes 40 m ahead of it.
     members = lane_members(t.f, t.i, 4, 4.0)
-    gaps = {r: t.f[neighbours(t.f, members, int(t.i[r, I_LANE]), r)[0], F_X] - t.f[r, F_X] for r in rows}
-    follower = next(r for r in rows if gaps[r] > 60 and abs(t.f[r, F_Y] - 4.0 * t.i[r, I_LANE]) < 0.5)
-    lane = ("0", "1", int(t.i[follower, I_LANE]))
-    stopped = Vehicle(road, road.network.get_lane(lane).position(t.f[follower, F_X] + 40.0, 0.0), 0.0, 0.0)
+    gaps = {r: t.f[neighbours(t.f, members, int(t.i[r, I.LANE]), r)[0], F.X] - t.f[r, F.X] for r in rows}
+    follower = next(r for r in rows if gaps[r] > 60 and abs(t.f[r, F.Y] - 4.0 * t.i[r, I.LANE]) < 0.5)
+    lane = ("0", "1", int(t.i[follower, I.LANE]))
+    stopped = Vehicle(road, road.network.get_lane(lane).position(t.f[follower, F.X] + 40.0, 0.0), 0.0, 0.0)
     road.vehicles.append(stopped)
     row = road.add_object(stopped)  # already on the road: the same row
-    assert row > 0 and t.i[row, I_VID] == stopped.vehicle_id and stopped in road.vehicles
-    assert stopped.vehicle_id not in {int(t.i[r, I_VID]) for r in rows}  # a fresh id
+    assert row > 0 and t.i[row, I.VID] == stopped.vehicle_id and stopped in road.vehicles
+    assert stopped.vehicle_id not in {int(t.i[r, I.VID]) for r in rows}  # a fresh id
     front, _ = road.neighbour_vehicles(road.view(follower), lane)
     assert front is stopped  # the traffic's neighbour rule sees it
     env.step(1)
-    assert t.f[follower, F_ACC] < -2.0  # brakes for it
-    assert t.f[row, F_X] == stopped.position[0] and not stopped.crashed
+    assert t.f[follower, F.ACC] < -2.0  # brakes for it
+    assert t.f[row, F.X] == stopped.position[0] and not stopped.crashed
     # A second one put onto a moving row's body collides with it, both ways.
-    other = next(r for r in rows if r != follower and not t.i[r, I_CRASHED])
-    driven = IDMVehicle(road, t.f[other, [F_X, F_Y]] + (1.0, 0.0), 0.0, 20.0)
+    other = next(r for r in rows if r != follower and not t.i[r, I.CRASHED])
+    driven = IDMVehicle(road, t.f[other, [F.X, F.Y]] + (1.0, 0.0), 0.0, 20.0)
     road.vehicles.append(driven)
     env.step(1)
-    assert driven.crashed and t.i[other, I_CRASHED]
+    assert driven.crashed and t.i[other, I.CRASHED]
     assert any(r["vehicle_id"] == driven.vehicle_id for r in env.collisions)
     for _ in range(200):  # never recycled: the user's vehicles stay theirs
         env.step(1)
     assert road.vehicles[:3] == [env.vehicle, stopped, driven]
     road.vehicles.remove(stopped)
-    assert stopped not in road.vehicles and not t.i[row, I_ALIVE]
+    assert stopped not in road.vehicles and not t.i[row, I.ALIVE]
 
 
 def test_neighbour_vehicles_agree_with_the_kernels():
@@ -251,8 +251,8 @@ def test_neighbour_vehicles_agree_with_the_kernels():
         for lane in range(4):
             front, rear = road.neighbour_vehicles(view, ("0", "1", lane))
             k_front, k_rear = neighbours(t.f, members, lane, int(row))
-            assert (front.vehicle_id if front else -1) == (t.i[k_front, I_VID] if k_front >= 0 else -1)
-            assert (rear.vehicle_id if rear else -1) == (t.i[k_rear, I_VID] if k_rear >= 0 else -1)
+            assert (front.vehicle_id if front else -1) == (t.i[k_front, I.VID] if k_front >= 0 else -1)
+            assert (rear.vehicle_id if rear else -1) == (t.i[k_rear, I.VID] if k_rear >= 0 else -1)
 
 
 def test_cut_ins_are_reported():
@@ -278,7 +278,7 @@ def test_lane_changes_happen_and_heavy_vehicles_keep_right():
     for _ in range(400):
         env.step(1)
         rows = t.alive_rows()
-        changed |= set(t.i[rows[t.i[rows, I_TARGET] != t.i[rows, I_LANE]], I_VID].tolist())
+        changed |= set(t.i[rows[t.i[rows, I.TARGET] != t.i[rows, I.LANE]], I.VID].tolist())
         s = envs.traffic_snapshot(env)
         heavy = np.isin(s.vehicle_class, ["truck", "heavy_truck"])
         assert not np.any(heavy & (s.lane == 0) & (np.abs(s.y) < 1.0))

@@ -11,7 +11,7 @@ from roguesim import envs
 from roguesim.envs import online
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.online import OnlinePredictor, prediction_settings, rollout_positions
-from roguesim.envs.traffic_arrays import F_N1_AMP, F_N2_AMP, F_SPEED, F_V0, F_X, F_Y, I_LANE
+from roguesim.envs.traffic_arrays import F, I
 from roguesim.predictor import MNNParams, load_weights, mnn_forecast, mnn_step, save_weights
 
 NGSIM_CSV = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
@@ -146,14 +146,14 @@ def test_straight_constant_speed_rogue_within_the_weights_own_evaluation() -> No
     row = int(env.road.traffic.alive_rows()[1])
     # Alone in its lane at its desired speed, IDM keeps it; the ego keeps pace in another lane so
     # the rogue is never recycled. No lateral wander: a truly straight path.
-    f[row, F_V0] = f[row, F_SPEED]
-    f[row, [F_N1_AMP, F_N2_AMP]] = 0.0
-    f[0, F_V0] = f[0, F_SPEED] = f[row, F_SPEED]
-    assert i[row, I_LANE] != i[0, I_LANE]
+    f[row, F.V0] = f[row, F.SPEED]
+    f[row, [F.N1_AMP, F.N2_AMP]] = 0.0
+    f[0, F.V0] = f[0, F.SPEED] = f[row, F.SPEED]
+    assert i[row, I.LANE] != i[0, I.LANE]
     track = []
     for _ in range(260):
         env.step(None)
-        track.append(f[row, [F_X, F_Y]].copy())
+        track.append(f[row, [F.X, F.Y]].copy())
     track = np.array(track)
     step = np.diff(track, axis=0)
     assert np.ptp(step[:, 0]) < 1e-9 and np.ptp(track[:, 1]) < 1e-9  # truly straight, constant speed

@@ -19,71 +19,20 @@ import pytest
 import traffic_oracle as reference
 
 from roguesim.envs import RogueHighwayEnv
-from roguesim.envs import traffic_arrays as ta
 from roguesim.envs import traffic_kernels as kernels
-from roguesim.envs.traffic_arrays import (
-    E_BRAKING,
-    E_FOLLOWER,
-    E_FROM,
-    E_GAP_FRONT,
-    E_GAP_REAR,
-    E_ROW,
-    E_TO,
-    F_A,
-    F_ACC,
-    F_B,
-    F_CLOCK,
-    F_CUT_CLEAR,
-    F_CUT_DUR,
-    F_CUT_NEXT,
-    F_CUT_TGAP,
-    F_DIAG,
-    F_HEADING,
-    F_IMPACT_X,
-    F_IMPACT_Y,
-    F_LATE_B,
-    F_LC_DELAY,
-    F_LC_DUR,
-    F_LENGTH,
-    F_MOVE_DUR,
-    F_MOVE_FROM,
-    F_MOVE_START,
-    F_SAFE_B,
-    F_SPEED,
-    F_STEER,
-    F_T,
-    F_TIMER,
-    F_V0,
-    F_WIDTH,
-    F_X,
-    F_Y,
-    I_ALIVE,
-    I_CRASHED,
-    I_CUTTING,
-    I_EXTERNAL,
-    I_HEAVY,
-    I_HUMAN,
-    I_IMPACT,
-    I_KIND,
-    I_LANE,
-    I_MOVE_LANE,
-    I_TARGET,
-    K_CUTIN,
-    KIND_CODE,
-    N_EVENT,
-)
+from roguesim.envs.traffic_arrays import K_CUTIN, KIND_CODE, N_EVENT, E, F, I
 from roguesim.envs.traffic_kernels import ABORT_DURATION
 
 RTOL, ATOL = 1e-12, 1e-9  # one tick: the engines differ only by rounding (NumPy's vs libm's sin, pow)
 WARMUP, SAMPLES, EVERY = 150, 50, 3  # env steps before the first state kept; states kept; steps apart
-F_NAMES = {v: k for k, v in vars(ta).items() if k.startswith("F_")}
-I_NAMES = {v: k for k, v in vars(ta).items() if k.startswith("I_")}
-EVENT_EXACT = [E_ROW, E_FROM, E_TO, E_FOLLOWER]  # rows and lanes; the gaps and braking are floats
-EVENT_FLOAT = [E_GAP_FRONT, E_GAP_REAR, E_BRAKING]
+F_NAMES = {v: f"F.{k}" for k, v in zip(F._fields, F)}
+I_NAMES = {v: f"I.{k}" for k, v in zip(I._fields, I)}
+EVENT_EXACT = [E.ROW, E.FROM, E.TO, E.FOLLOWER]  # rows and lanes; the gaps and braking are floats
+EVENT_FLOAT = [E.GAP_FRONT, E.GAP_REAR, E.BRAKING]
 
 SCENARIOS: dict[str, dict] = {
     "default": {},  # 80 normal vehicles, 20 rogues of all four behaviours, the whole class mix
-    "external_ego": {"ego_autopilot": False},  # row 0 stepped by highway-env: I_EXTERNAL 1, I_HUMAN 0
+    "external_ego": {"ego_autopilot": False},  # row 0 stepped by highway-env: I.EXTERNAL 1, I.HUMAN 0
     "cutin": {
         "rogue_vehicles_count": 60,
         "rogue": {"behaviours": {"cutin": 1.0}, "cutin": {"rate": 1.0}},
@@ -193,27 +142,27 @@ def compare(f: np.ndarray, i: np.ndarray, lanes: int, width: float, dt: float, w
 def branches(f: np.ndarray, i: np.ndarray, tick: Tick) -> set[str]:
     """The decision branches one tick took, read off the tables before and after decide."""
     fd, idd = tick.decided
-    decided = (i[:, I_ALIVE] == 1) & (i[:, I_EXTERNAL] == 0) & (i[:, I_CRASHED] == 0)
-    t = f[:, F_CLOCK]
-    moving = t - f[:, F_MOVE_START] < f[:, F_MOVE_DUR]
-    cutin = decided & (i[:, I_KIND] == K_CUTIN)
-    started = decided & (fd[:, F_MOVE_START] == t) & (f[:, F_MOVE_START] != t)
+    decided = (i[:, I.ALIVE] == 1) & (i[:, I.EXTERNAL] == 0) & (i[:, I.CRASHED] == 0)
+    t = f[:, F.CLOCK]
+    moving = t - f[:, F.MOVE_START] < f[:, F.MOVE_DUR]
+    cutin = decided & (i[:, I.KIND] == K_CUTIN)
+    started = decided & (fd[:, F.MOVE_START] == t) & (f[:, F.MOVE_START] != t)
     seen = {
         "cut-in": tick.n_events > 0,
-        "cut-in refused": bool(np.any(cutin & (fd[:, F_CUT_NEXT] == t + 1.0))),
-        "cut-in committed": bool(np.any(cutin & (i[:, I_CUTTING] == 1) & moving & (idd[:, I_CUTTING] == 1))),
-        "cut-in ended": bool(np.any(cutin & (i[:, I_CUTTING] == 1) & (idd[:, I_CUTTING] == 0))),
+        "cut-in refused": bool(np.any(cutin & (fd[:, F.CUT_NEXT] == t + 1.0))),
+        "cut-in committed": bool(np.any(cutin & (i[:, I.CUTTING] == 1) & moving & (idd[:, I.CUTTING] == 1))),
+        "cut-in ended": bool(np.any(cutin & (i[:, I.CUTTING] == 1) & (idd[:, I.CUTTING] == 0))),
         "cut-in move": bool(
-            np.any(started & (fd[:, F_MOVE_DUR] == fd[:, F_CUT_DUR]) & (idd[:, I_CUTTING] == 1))
+            np.any(started & (fd[:, F.MOVE_DUR] == fd[:, F.CUT_DUR]) & (idd[:, I.CUTTING] == 1))
         ),
         "lane change": bool(
-            np.any(decided & (i[:, I_LANE] == i[:, I_TARGET]) & (idd[:, I_TARGET] != i[:, I_TARGET]))
+            np.any(decided & (i[:, I.LANE] == i[:, I.TARGET]) & (idd[:, I.TARGET] != i[:, I.TARGET]))
         ),
-        "abort": bool(np.any(started & (fd[:, F_MOVE_DUR] == ABORT_DURATION))),
-        "decision due": bool(np.any(decided & (fd[:, F_TIMER] == 0.0) & (f[:, F_TIMER] > f[:, F_LC_DELAY]))),
-        "tailgater": bool(np.any(decided & (f[:, F_LATE_B] > 0))),
-        "heavy next to lane 0": bool(np.any(decided & (i[:, I_HEAVY] == 1) & (i[:, I_LANE] == 1))),
-        "non-human row": bool(np.any((i[:, I_ALIVE] == 1) & (i[:, I_HUMAN] == 0))),
+        "abort": bool(np.any(started & (fd[:, F.MOVE_DUR] == ABORT_DURATION))),
+        "decision due": bool(np.any(decided & (fd[:, F.TIMER] == 0.0) & (f[:, F.TIMER] > f[:, F.LC_DELAY]))),
+        "tailgater": bool(np.any(decided & (f[:, F.LATE_B] > 0))),
+        "heavy next to lane 0": bool(np.any(decided & (i[:, I.HEAVY] == 1) & (i[:, I.LANE] == 1))),
+        "non-human row": bool(np.any((i[:, I.ALIVE] == 1) & (i[:, I.HUMAN] == 0))),
     }
     return {name for name, hit in seen.items() if hit}
 
@@ -221,13 +170,13 @@ def branches(f: np.ndarray, i: np.ndarray, tick: Tick) -> set[str]:
 def emergency_braking(f: np.ndarray, i: np.ndarray, lanes: int, width: float) -> bool:
     """Whether the emergency layer brakes some deciding row harder than IIDM behind its leader."""
     members = kernels.lane_members(f, i, lanes, width)
-    for r in np.flatnonzero((i[:, I_ALIVE] == 1) & (i[:, I_EXTERNAL] == 0) & (i[:, I_CRASHED] == 0)):
-        lead = kernels.neighbours(f, members, i[r, I_LANE], r)[0]
-        if lead < 0 or f[r, F_SPEED] <= f[lead, F_SPEED]:
+    for r in np.flatnonzero((i[:, I.ALIVE] == 1) & (i[:, I.EXTERNAL] == 0) & (i[:, I.CRASHED] == 0)):
+        lead = kernels.neighbours(f, members, i[r, I.LANE], r)[0]
+        if lead < 0 or f[r, F.SPEED] <= f[lead, F.SPEED]:
             continue
-        v, v0 = max(f[r, F_SPEED], 0.0), max(f[r, F_V0], 1e-2)
-        z = kernels.gap_ratio(f, r, v, f[lead, F_SPEED], kernels.bumper_gap(f, r, lead))
-        if kernels.idm(f, r, r, lead) < kernels.iidm(v, v0, z, f[r, F_A], f[r, F_B]):
+        v, v0 = max(f[r, F.SPEED], 0.0), max(f[r, F.V0], 1e-2)
+        z = kernels.gap_ratio(f, r, v, f[lead, F.SPEED], kernels.bumper_gap(f, r, lead))
+        if kernels.idm(f, r, r, lead) < kernels.iidm(v, v0, z, f[r, F.A], f[r, F.B]):
             return True
     return False
 
@@ -241,17 +190,17 @@ def test_tick_equal_on_scenario_states(scenes: dict[str, Scene], name: str) -> N
     events = 0
     for n, (f, i) in enumerate(scene.states):
         tick = compare(f, i, scene.lanes, scene.width, scene.dt, f"{name} state {n}")
-        rows = tick.events[:, E_ROW]
+        rows = tick.events[:, E.ROW]
         assert np.all(np.diff(rows) > 0), "cut-in events are numbered in row order"
         events += tick.n_events
         # The tick did something: every kernel-driven row moved forward.
-        driven = (i[:, I_ALIVE] == 1) & (i[:, I_EXTERNAL] == 0) & (f[:, F_SPEED] > 1.0)
-        assert np.all(tick.moved[0][driven, F_X] > f[driven, F_X])
+        driven = (i[:, I.ALIVE] == 1) & (i[:, I.EXTERNAL] == 0) & (f[:, F.SPEED] > 1.0)
+        assert np.all(tick.moved[0][driven, F.X] > f[driven, F.X])
     if name == "cutin":
         assert events >= 5, "the cut-in scenario must exercise successful cut-ins"
     if name == "external_ego":
         f, i = scene.states[0]
-        assert i[0, I_EXTERNAL] == 1 and i[0, I_HUMAN] == 0
+        assert i[0, I.EXTERNAL] == 1 and i[0, I.HUMAN] == 0
 
 
 def test_scenario_states_reach_the_branches(scenes: dict[str, Scene]) -> None:
@@ -285,16 +234,16 @@ def test_building_blocks_equal(scenes: dict[str, Scene]) -> None:
     for f, i in scene.states[:: len(scene.states) // 3]:
         members = kernels.lane_members(f, i, lanes, width)
         front, rear = reference.neighbour_tables(f, i, lanes, width)
-        rows = np.flatnonzero(i[:, I_ALIVE])
+        rows = np.flatnonzero(i[:, I.ALIVE])
         for k in range(lanes):
             want = np.array([kernels.neighbours(f, members, k, r) for r in rows])
             np.testing.assert_array_equal(front[k, rows], want[:, 0])
             np.testing.assert_array_equal(rear[k, rows], want[:, 1])
         assert np.count_nonzero(rear[:, rows] == 0) > 0, "the external ego follows someone"
         nb = (front, rear)
-        asker = rows[i[rows, I_EXTERNAL] == 0]
-        targets = i[:, I_TARGET].copy()
-        lane = i[asker, I_LANE]
+        asker = rows[i[rows, I.EXTERNAL] == 0]
+        targets = i[:, I.TARGET].copy()
+        lane = i[asker, I.LANE]
         for k in range(lanes):
             kk = np.full(asker.shape, k)
             lead = front[k, asker]
@@ -312,7 +261,7 @@ def test_building_blocks_equal(scenes: dict[str, Scene]) -> None:
                 RTOL,
                 ATOL,
             )
-            braking = f[asker, F_SAFE_B]
+            braking = f[asker, F.SAFE_B]
             np.testing.assert_array_equal(
                 reference._safe_in(f, i, nb, asker, kk, braking),
                 [kernels.safe_in(f, i, members, r, k, b) for r, b in zip(asker, braking)],
@@ -348,16 +297,16 @@ class Sandbox:
     def place(self, row: int, lane: int, dx: float, speed: float, target: int | None = None) -> int:
         """Put `row` in `lane` as a car dx metres ahead of r, keeping its lane (or heading to `target`)."""
         f, i = self.f, self.i
-        i[row, I_ALIVE], i[row, I_CRASHED], i[row, I_IMPACT], i[row, I_CUTTING] = 1, 0, 0, 0
+        i[row, I.ALIVE], i[row, I.CRASHED], i[row, I.IMPACT], i[row, I.CUTTING] = 1, 0, 0, 0
         # A normal human driver (its own drawn parameters) in a car's body, so the gaps are known.
-        i[row, I_KIND], i[row, I_HUMAN], i[row, I_HEAVY], i[row, I_EXTERNAL] = KIND_CODE["normal"], 1, 0, 0
-        f[row, F_LENGTH], f[row, F_WIDTH], f[row, F_DIAG] = 5.0, 2.0, math.hypot(5.0, 2.0)
-        i[row, I_LANE] = i[row, I_MOVE_LANE] = lane
-        i[row, I_TARGET] = lane if target is None else target
-        f[row, F_X], f[row, F_Y], f[row, F_HEADING] = f[self.r, F_X] + dx, lane * self.width, 0.0
-        f[row, F_SPEED], f[row, F_ACC], f[row, F_STEER] = speed, 0.0, 0.0
-        f[row, F_MOVE_START], f[row, F_TIMER], f[row, F_CUT_NEXT] = -math.inf, 0.0, math.inf
-        f[row, F_IMPACT_X] = f[row, F_IMPACT_Y] = 0.0
+        i[row, I.KIND], i[row, I.HUMAN], i[row, I.HEAVY], i[row, I.EXTERNAL] = KIND_CODE["normal"], 1, 0, 0
+        f[row, F.LENGTH], f[row, F.WIDTH], f[row, F.DIAG] = 5.0, 2.0, math.hypot(5.0, 2.0)
+        i[row, I.LANE] = i[row, I.MOVE_LANE] = lane
+        i[row, I.TARGET] = lane if target is None else target
+        f[row, F.X], f[row, F.Y], f[row, F.HEADING] = f[self.r, F.X] + dx, lane * self.width, 0.0
+        f[row, F.SPEED], f[row, F.ACC], f[row, F.STEER] = speed, 0.0, 0.0
+        f[row, F.MOVE_START], f[row, F.TIMER], f[row, F.CUT_NEXT] = -math.inf, 0.0, math.inf
+        f[row, F.IMPACT_X] = f[row, F.IMPACT_Y] = 0.0
         return row
 
     def use(self) -> int:
@@ -367,14 +316,14 @@ class Sandbox:
     def changing_lane(self, target: int, elapsed: float = 0.5) -> None:
         """r is `elapsed` seconds into a lane change from lane 1 to `target`, still in lane 1."""
         f, i, r = self.f, self.i, self.r
-        i[r, I_TARGET] = i[r, I_MOVE_LANE] = target
-        f[r, F_MOVE_START], f[r, F_MOVE_DUR] = f[r, F_CLOCK] - elapsed, 5.0
-        f[r, F_Y] += 0.5 * (target - 1)
-        f[r, F_MOVE_FROM] = -self.width * (target - 1)
+        i[r, I.TARGET] = i[r, I.MOVE_LANE] = target
+        f[r, F.MOVE_START], f[r, F.MOVE_DUR] = f[r, F.CLOCK] - elapsed, 5.0
+        f[r, F.Y] += 0.5 * (target - 1)
+        f[r, F.MOVE_FROM] = -self.width * (target - 1)
 
     def due(self) -> None:
         """r's next lane-change decision is due this tick."""
-        self.f[self.r, F_TIMER] = self.f[self.r, F_LC_DELAY] + 0.01
+        self.f[self.r, F.TIMER] = self.f[self.r, F.LC_DELAY] + 0.01
 
     def tick(self, what: str) -> Tick:
         return compare(self.f, self.i, self.lanes, self.width, self.dt, what)
@@ -384,17 +333,17 @@ class Sandbox:
 def sandbox(scenes: dict[str, Scene]) -> Sandbox:
     scene = scenes["default"]
     f, i = (a.copy() for a in scene.states[-1])
-    alive = np.flatnonzero(i[:, I_ALIVE])
+    alive = np.flatnonzero(i[:, I.ALIVE])
     human = alive[
         (alive > 0)
-        & (i[alive, I_KIND] == KIND_CODE["normal"])
-        & (i[alive, I_HEAVY] == 0)
-        & (i[alive, I_CRASHED] == 0)
+        & (i[alive, I.KIND] == KIND_CODE["normal"])
+        & (i[alive, I.HEAVY] == 0)
+        & (i[alive, I.CRASHED] == 0)
     ]
-    r = int(human[np.argmin(np.abs(f[human, F_X] - np.median(f[alive, F_X])))])
+    r = int(human[np.argmin(np.abs(f[human, F.X] - np.median(f[alive, F.X])))])
     spare = [int(s) for s in alive if s != r and s != 0]
-    i[spare, I_ALIVE] = 0  # everyone but r and the ego leaves; the ego goes far ahead
-    f[0, F_X] = f[r, F_X] + 900.0
+    i[spare, I.ALIVE] = 0  # everyone but r and the ego leaves; the ego goes far ahead
+    f[0, F.X] = f[r, F.X] + 900.0
     box = Sandbox(f, i, r, spare, scene.lanes, scene.width, scene.dt)
     box.place(r, 1, 0.0, 25.0)
     return box
@@ -404,22 +353,22 @@ def test_abort_when_the_target_lane_fills(sandbox: Sandbox) -> None:
     box, r = sandbox, sandbox.r
     box.changing_lane(2)
     kept = box.tick("lane change, target lane free")
-    assert kept.decided[1][r, I_TARGET] == 2 and kept.decided[0][r, F_MOVE_DUR] == 5.0
+    assert kept.decided[1][r, I.TARGET] == 2 and kept.decided[0][r, F.MOVE_DUR] == 5.0
     box.place(box.use(), 2, 2.0, 25.0)  # a car pulls alongside in the target lane
     aborted = box.tick("lane change, target lane taken")
     f, i = aborted.decided
-    assert i[r, I_TARGET] == 1 and i[r, I_MOVE_LANE] == 1
-    assert f[r, F_MOVE_DUR] == ABORT_DURATION and f[r, F_MOVE_START] == box.f[r, F_CLOCK]
-    assert f[r, F_MOVE_FROM] != 0.0  # the swerve back starts where the car is, not at the lane centre
+    assert i[r, I.TARGET] == 1 and i[r, I.MOVE_LANE] == 1
+    assert f[r, F.MOVE_DUR] == ABORT_DURATION and f[r, F.MOVE_START] == box.f[r, F.CLOCK]
+    assert f[r, F.MOVE_FROM] != 0.0  # the swerve back starts where the car is, not at the lane centre
 
 
 def test_abort_for_a_merge_from_two_lanes_over(sandbox: Sandbox) -> None:
     box, r = sandbox, sandbox.r
     box.changing_lane(2)
     other = box.place(box.use(), 3, -15.0, 25.0, target=2)  # behind: r goes first
-    assert box.tick("merge conflict behind").decided[1][r, I_TARGET] == 2
-    box.f[other, F_X] = box.f[r, F_X] + 15.0  # ahead: it goes first, r aborts
-    assert box.tick("merge conflict ahead").decided[1][r, I_TARGET] == 1
+    assert box.tick("merge conflict behind").decided[1][r, I.TARGET] == 2
+    box.f[other, F.X] = box.f[r, F.X] + 15.0  # ahead: it goes first, r aborts
+    assert box.tick("merge conflict ahead").decided[1][r, I.TARGET] == 1
 
 
 def overtaking_setup(box: Sandbox) -> None:
@@ -433,11 +382,11 @@ def test_mobil_changes_right_unless_a_merge_conflicts(sandbox: Sandbox) -> None:
     box, r = sandbox, sandbox.r
     overtaking_setup(box)
     free = box.tick("overtake, lane 2 free")
-    assert free.decided[1][r, I_TARGET] == 2
-    assert free.decided[0][r, F_TIMER] == 0.0
-    assert free.decided[1][r, I_MOVE_LANE] == 2 and free.decided[0][r, F_MOVE_DUR] == box.f[r, F_LC_DUR]
+    assert free.decided[1][r, I.TARGET] == 2
+    assert free.decided[0][r, F.TIMER] == 0.0
+    assert free.decided[1][r, I.MOVE_LANE] == 2 and free.decided[0][r, F.MOVE_DUR] == box.f[r, F.LC_DUR]
     box.place(box.use(), 3, -10.0, 25.0, target=2)  # heading into lane 2 from lane 3: r keeps out
-    assert box.tick("overtake, merge into lane 2 from lane 3").decided[1][r, I_TARGET] == 1
+    assert box.tick("overtake, merge into lane 2 from lane 3").decided[1][r, I.TARGET] == 1
 
 
 @pytest.mark.parametrize(("lead_speed", "target"), [(15.0, 1), (24.5, 2)])
@@ -446,40 +395,40 @@ def test_right_lookahead_veto(sandbox: Sandbox, lead_speed: float, target: int) 
     overtaking_setup(box)
     # A leader 60 m ahead in lane 2: 10 m/s slower is reached within the 15 s lookahead, 0.5 m/s not.
     box.place(box.use(), 2, 60.0, lead_speed)
-    assert box.tick(f"lane-2 leader at {lead_speed} m/s").decided[1][r, I_TARGET] == target
+    assert box.tick(f"lane-2 leader at {lead_speed} m/s").decided[1][r, I.TARGET] == target
 
 
 @pytest.mark.parametrize(("heavy", "target"), [(0, 0), (1, 1)])
 def test_heavy_vehicles_never_take_lane_0(sandbox: Sandbox, heavy: int, target: int) -> None:
     box, r = sandbox, sandbox.r
     box.due()
-    box.i[r, I_HEAVY] = heavy
+    box.i[r, I.HEAVY] = heavy
     box.place(box.use(), 1, 30.0, 10.0)
     box.place(box.use(), 2, 1.0, 25.0)  # lane 2 blocked beside it, lane 0 free
-    assert box.tick(f"heavy={heavy}").decided[1][r, I_TARGET] == target
+    assert box.tick(f"heavy={heavy}").decided[1][r, I.TARGET] == target
 
 
 @pytest.mark.parametrize(("speed", "timer"), [(0.5, "due"), (25.0, "not due")])
 def test_no_decision_when_slow_or_not_due(sandbox: Sandbox, speed: float, timer: str) -> None:
     box, r = sandbox, sandbox.r
     overtaking_setup(box)
-    box.f[r, F_SPEED] = speed
+    box.f[r, F.SPEED] = speed
     if timer == "not due":
-        box.f[r, F_TIMER] = box.f[r, F_LC_DELAY] - 0.01
+        box.f[r, F.TIMER] = box.f[r, F.LC_DELAY] - 0.01
     f, i = box.tick(f"speed {speed}, decision {timer}").decided
-    assert i[r, I_TARGET] == 1
-    assert f[r, F_TIMER] == (0.0 if timer == "due" else box.f[r, F_TIMER])  # a due decision resets it
+    assert i[r, I.TARGET] == 1
+    assert f[r, F.TIMER] == (0.0 if timer == "due" else box.f[r, F.TIMER])  # a due decision resets it
 
 
 def test_follower_judged_with_the_askers_parameters_unless_human(sandbox: Sandbox) -> None:
     box, r = sandbox, sandbox.r
     rear = box.place(box.use(), 2, -15.0, 28.0)
-    box.f[rear, F_T] = box.f[r, F_T] + 1.0  # its own time gap differs from the asker's
+    box.f[rear, F.T] = box.f[r, F.T] + 1.0  # its own time gap differs from the asker's
     nb = reference.neighbour_tables(box.f, box.i, box.lanes, box.width)
     assert nb[1][2, r] == rear
     values = {}
     for human in (0, 1):
-        box.i[rear, I_HUMAN] = human
+        box.i[rear, I.HUMAN] = human
         got = kernels.follower_acc(box.f, box.i, r, rear, r)
         want = reference._follower_acc(box.f, box.i, np.array([r]), np.array([rear]), np.array([r]))[0]
         assert got == pytest.approx(want, rel=RTOL, abs=ATOL)
@@ -489,16 +438,16 @@ def test_follower_judged_with_the_askers_parameters_unless_human(sandbox: Sandbo
     assert values[0] != pytest.approx(values[1])
     box.due()
     box.place(box.use(), 1, 30.0, 10.0)
-    box.i[rear, I_HUMAN] = 0
+    box.i[rear, I.HUMAN] = 0
     box.tick("a non-human follower in the lane r considers")
 
 
 def make_cutter(box: Sandbox) -> int:
     """r becomes a cut-in rogue whose attempt is due, 25 m/s in lane 1."""
     f, i, r = box.f, box.i, box.r
-    i[r, I_KIND] = K_CUTIN
-    f[r, F_CUT_CLEAR], f[r, F_CUT_TGAP], f[r, F_CUT_DUR] = 2.0, 0.3, 2.5
-    f[r, F_CUT_NEXT] = f[r, F_CLOCK] - 0.1
+    i[r, I.KIND] = K_CUTIN
+    f[r, F.CUT_CLEAR], f[r, F.CUT_TGAP], f[r, F.CUT_DUR] = 2.0, 0.3, 2.5
+    f[r, F.CUT_NEXT] = f[r, F.CLOCK] - 0.1
     return r
 
 
@@ -511,12 +460,12 @@ def test_cut_in_into_the_most_urgent_gap(sandbox: Sandbox) -> None:
     f, i = tick.decided
     assert tick.n_events == 1
     e = tick.events[0]
-    assert (e[E_ROW], e[E_FROM], e[E_TO], e[E_FOLLOWER]) == (r, 1, 2, rear)
-    gap_rear = box.f[r, F_X] - box.f[rear, F_X] - (box.f[r, F_LENGTH] + box.f[rear, F_LENGTH]) / 2
-    assert e[E_GAP_REAR] == pytest.approx(gap_rear)
-    assert e[E_BRAKING] == pytest.approx(kernels.follower_acc(box.f, box.i, r, rear, r))
-    assert i[r, I_TARGET] == 2 and i[r, I_CUTTING] == 1 and f[r, F_CUT_NEXT] == math.inf
-    assert f[r, F_MOVE_DUR] == box.f[r, F_CUT_DUR]  # the cut-in's own, short lateral move
+    assert (e[E.ROW], e[E.FROM], e[E.TO], e[E.FOLLOWER]) == (r, 1, 2, rear)
+    gap_rear = box.f[r, F.X] - box.f[rear, F.X] - (box.f[r, F.LENGTH] + box.f[rear, F.LENGTH]) / 2
+    assert e[E.GAP_REAR] == pytest.approx(gap_rear)
+    assert e[E.BRAKING] == pytest.approx(kernels.follower_acc(box.f, box.i, r, rear, r))
+    assert i[r, I.TARGET] == 2 and i[r, I.CUTTING] == 1 and f[r, F.CUT_NEXT] == math.inf
+    assert f[r, F.MOVE_DUR] == box.f[r, F.CUT_DUR]  # the cut-in's own, short lateral move
 
 
 def test_cut_in_refused_looks_again_in_a_second(sandbox: Sandbox) -> None:
@@ -526,23 +475,23 @@ def test_cut_in_refused_looks_again_in_a_second(sandbox: Sandbox) -> None:
     box.place(box.use(), 0, 3.0, 25.0)  # and lane 0 taken
     tick = box.tick("cut-in refused")
     assert tick.n_events == 0
-    assert tick.decided[0][r, F_CUT_NEXT] == box.f[r, F_CLOCK] + 1.0
-    box.f[r, F_SPEED] = 0.5  # too slow to try at all
-    assert box.tick("cut-in, too slow").decided[0][r, F_CUT_NEXT] == box.f[r, F_CLOCK] + 1.0
+    assert tick.decided[0][r, F.CUT_NEXT] == box.f[r, F.CLOCK] + 1.0
+    box.f[r, F.SPEED] = 0.5  # too slow to try at all
+    assert box.tick("cut-in, too slow").decided[0][r, F.CUT_NEXT] == box.f[r, F.CLOCK] + 1.0
 
 
 def test_cut_in_committed_then_ended(sandbox: Sandbox) -> None:
     box = sandbox
     r = make_cutter(box)
-    box.f[r, F_CUT_NEXT] = math.inf
+    box.f[r, F.CUT_NEXT] = math.inf
     box.changing_lane(2)
-    box.i[r, I_CUTTING] = 1
+    box.i[r, I.CUTTING] = 1
     box.place(box.use(), 2, 2.0, 25.0)  # a human driver would abort now
     f, i = box.tick("cut-in committed").decided
-    assert i[r, I_TARGET] == 2 and i[r, I_CUTTING] == 1 and f[r, F_MOVE_DUR] == 5.0
-    box.f[r, F_MOVE_START] = box.f[r, F_CLOCK] - 6.0  # the move is over
+    assert i[r, I.TARGET] == 2 and i[r, I.CUTTING] == 1 and f[r, F.MOVE_DUR] == 5.0
+    box.f[r, F.MOVE_START] = box.f[r, F.CLOCK] - 6.0  # the move is over
     f, i = box.tick("cut-in ended").decided
-    assert i[r, I_CUTTING] == 0
+    assert i[r, I.CUTTING] == 0
 
 
 def test_collisions_impacts_and_wrecks(sandbox: Sandbox) -> None:
@@ -551,7 +500,7 @@ def test_collisions_impacts_and_wrecks(sandbox: Sandbox) -> None:
     # Cars 5 m long: b overlaps a behind it and c ahead of it, and keeps the push of the later pair (b, c).
     box.place(a, 1, 200.0, 20.0)
     box.place(b, 1, 204.0, 20.0)
-    box.f[b, F_Y] += 0.4
+    box.f[b, F.Y] += 0.4
     box.place(c, 1, 208.2, 18.0)
     # d closes on e at 10 m/s: 0.7 m apart, 0.2 m after this tick's move, touching within the next dt.
     d, e = sorted(box.use() for _ in range(2))
@@ -562,57 +511,57 @@ def test_collisions_impacts_and_wrecks(sandbox: Sandbox) -> None:
     g, h = sorted(box.use() for _ in range(2))
     for row in (g, h):
         box.place(row, 3, 300.0, 10.0)
-    box.i[[g, h], I_CRASHED] = 1
+    box.i[[g, h], I.CRASHED] = 1
     tick = box.tick("collisions")
     f, i = tick.collided
     assert tick.n_crashed == 3
-    assert (f[g, F_IMPACT_X], f[g, F_IMPACT_Y], f[h, F_IMPACT_X], f[h, F_IMPACT_Y]) == (0.0, -1.0, 0.0, 1.0)
-    assert all(i[[a, b, c], I_CRASHED]) and not any(i[[d, e], I_CRASHED])
-    assert all(i[[a, b, c, d, e], I_IMPACT])
+    assert (f[g, F.IMPACT_X], f[g, F.IMPACT_Y], f[h, F.IMPACT_X], f[h, F.IMPACT_Y]) == (0.0, -1.0, 0.0, 1.0)
+    assert all(i[[a, b, c], I.CRASHED]) and not any(i[[d, e], I.CRASHED])
+    assert all(i[[a, b, c, d, e], I.IMPACT])
     p, q = np.array([b]), np.array([c])
     _, will, tx, ty = reference._polygons(f, p, q, box.dt)
-    assert will[0] and (f[b, F_IMPACT_X], f[b, F_IMPACT_Y]) == (tx[0] / 2, ty[0] / 2)
-    assert (f[c, F_IMPACT_X], f[c, F_IMPACT_Y]) == (-tx[0] / 2, -ty[0] / 2)
-    assert f[d, F_IMPACT_X] < 0 < f[e, F_IMPACT_X]  # pushed apart along x
+    assert will[0] and (f[b, F.IMPACT_X], f[b, F.IMPACT_Y]) == (tx[0] / 2, ty[0] / 2)
+    assert (f[c, F.IMPACT_X], f[c, F.IMPACT_Y]) == (-tx[0] / 2, -ty[0] / 2)
+    assert f[d, F.IMPACT_X] < 0 < f[e, F.IMPACT_X]  # pushed apart along x
     # The next tick: pushes applied, every row involved is a wreck, wrecks do not decide and brake to a stop.
     nxt = compare(f, i, box.lanes, box.width, box.dt, "after the collisions")
     fd, idd = nxt.decided
     for row in (a, b, c):
-        assert (fd[row, F_ACC], fd[row, F_STEER], idd[row, I_TARGET]) == (
-            f[row, F_ACC],
-            f[row, F_STEER],
-            i[row, I_TARGET],
+        assert (fd[row, F.ACC], fd[row, F.STEER], idd[row, I.TARGET]) == (
+            f[row, F.ACC],
+            f[row, F.STEER],
+            i[row, I.TARGET],
         )
     fm, im = nxt.moved
-    assert all(im[[a, b, c, d, e], I_CRASHED]) and not any(im[[a, b, c, d, e], I_IMPACT])
-    assert fm[b, F_Y] == pytest.approx(f[b, F_Y] + f[b, F_IMPACT_Y], abs=0.1)
+    assert all(im[[a, b, c, d, e], I.CRASHED]) and not any(im[[a, b, c, d, e], I.IMPACT])
+    assert fm[b, F.Y] == pytest.approx(f[b, F.Y] + f[b, F.IMPACT_Y], abs=0.1)
     for row in (a, b, c):
-        assert fm[row, F_ACC] == -f[row, F_SPEED] and fm[row, F_STEER] == 0.0
-        assert fm[row, F_SPEED] == pytest.approx(f[row, F_SPEED] * (1 - box.dt))
+        assert fm[row, F.ACC] == -f[row, F.SPEED] and fm[row, F.STEER] == 0.0
+        assert fm[row, F.SPEED] == pytest.approx(f[row, F.SPEED] * (1 - box.dt))
 
 
 def test_closest_lane_ties_go_to_the_first(sandbox: Sandbox) -> None:
     box = sandbox
     rows = [box.place(box.use(), 0, 50.0 * k, 20.0) for k in range(1, 4)]
     # On the line between lanes 0 and 1, on the one between 1 and 2, and just off it.
-    box.f[rows, F_Y] = [0.5 * box.width, 1.5 * box.width, 1.5 * box.width + 1e-9]
-    box.f[rows, F_STEER] = 0.0  # straight on, so y stays on the line
+    box.f[rows, F.Y] = [0.5 * box.width, 1.5 * box.width, 1.5 * box.width + 1e-9]
+    box.f[rows, F.STEER] = 0.0  # straight on, so y stays on the line
     want = [0, 1, 2]
     for engine in (kernels, reference):
         f, i = box.f.copy(), box.i.copy()
         engine.move(f, i, box.lanes, box.width, box.dt)
-        np.testing.assert_array_equal(f[rows, F_Y], box.f[rows, F_Y])
-        np.testing.assert_array_equal(i[rows, I_LANE], want)
+        np.testing.assert_array_equal(f[rows, F.Y], box.f[rows, F.Y])
+        np.testing.assert_array_equal(i[rows, I.LANE], want)
     box.tick("on lane lines")
 
 
 def test_ties_in_x(scenes: dict[str, Scene]) -> None:
     scene = scenes["default"]
     f, i = (a.copy() for a in scene.states[len(scene.states) // 2])
-    f[:, F_X] = np.round(f[:, F_X] / 50.0) * 50.0  # many rows share an x, in a lane and across lanes
-    alive = np.flatnonzero(i[:, I_ALIVE])
-    assert alive.size - len(np.unique(f[alive, F_X])) > alive.size // 2, "rows level with another"
-    same_lane = alive.size - len(np.unique(f[alive, F_X] + 1e5 * i[alive, I_LANE]))
+    f[:, F.X] = np.round(f[:, F.X] / 50.0) * 50.0  # many rows share an x, in a lane and across lanes
+    alive = np.flatnonzero(i[:, I.ALIVE])
+    assert alive.size - len(np.unique(f[alive, F.X])) > alive.size // 2, "rows level with another"
+    same_lane = alive.size - len(np.unique(f[alive, F.X] + 1e5 * i[alive, I.LANE]))
     assert same_lane >= 5, "rows level with another in their own lane"
     tick = compare(f, i, scene.lanes, scene.width, scene.dt, "x on a 50 m grid")
     assert tick.n_crashed > 0  # level in one lane is on top of each other
@@ -621,9 +570,9 @@ def test_ties_in_x(scenes: dict[str, Scene]) -> None:
     # breaks ties, the leader is the highest row level with or ahead of r, the follower the lowest of
     # the nearest behind.
     g, j = f[:8].copy(), i[:8].copy()
-    j[:, I_ALIVE], j[:, I_EXTERNAL] = 1, 0
-    g[:, F_Y] = scene.width / 2 + 0.5
-    g[:, F_X] = [500.0, 0.0, 0.0, 10.0, 0.0, 10.0, -10.0, -10.0]
+    j[:, I.ALIVE], j[:, I.EXTERNAL] = 1, 0
+    g[:, F.Y] = scene.width / 2 + 0.5
+    g[:, F.X] = [500.0, 0.0, 0.0, 10.0, 0.0, 10.0, -10.0, -10.0]
     members = kernels.lane_members(g, j, scene.lanes, scene.width)
     front, rear = reference.neighbour_tables(g, j, scene.lanes, scene.width)
     for lane, (r, want) in itertools.product(
@@ -640,7 +589,7 @@ def test_ties_in_x(scenes: dict[str, Scene]) -> None:
 def test_engines_stay_together_for_100_ticks(scenes: dict[str, Scene], name: str) -> None:
     scene = scenes[name]
     state = {engine: [a.copy() for a in scene.states[0]] for engine in (kernels, reference)}
-    start_lanes = scene.states[0][1][:, I_LANE].copy()
+    start_lanes = scene.states[0][1][:, I.LANE].copy()
     n_events = 0
     for tick in range(100):
         counts = []
@@ -648,17 +597,17 @@ def test_engines_stay_together_for_100_ticks(scenes: dict[str, Scene], name: str
             events = np.zeros((f.shape[0], N_EVENT))
             n = engine.decide(f, i, scene.lanes, scene.width, events)
             # The road would draw the next wait from the rogue's stream; a fixed one keeps both alike.
-            rows = events[:n, E_ROW].astype(int)
-            f[rows, F_CUT_NEXT] = f[rows, F_CLOCK] + 2.0
+            rows = events[:n, E.ROW].astype(int)
+            f[rows, F.CUT_NEXT] = f[rows, F.CLOCK] + 2.0
             engine.move(f, i, scene.lanes, scene.width, scene.dt)
             counts.append((n, engine.collide(f, i, scene.dt)))
         assert counts[0] == counts[1], f"tick {tick}: (cut-ins, crashes)"
         n_events += counts[0][0]
         (fk, ik), (fr, ir) = state[kernels], state[reference]
-        for col in (I_LANE, I_TARGET, I_MOVE_LANE, I_CRASHED, I_CUTTING, I_IMPACT):
+        for col in (I.LANE, I.TARGET, I.MOVE_LANE, I.CRASHED, I.CUTTING, I.IMPACT):
             np.testing.assert_array_equal(ik[:, col], ir[:, col], err_msg=f"tick {tick} {I_NAMES[col]}")
         assert_tables((fk, ik), (fr, ir), f"{name} tick {tick}", rtol=1e-9, atol=1e-6)
-    alive = ik[:, I_ALIVE] == 1
-    assert np.any(ik[alive, I_LANE] != start_lanes[alive]), "nobody changed lanes in 100 ticks"
+    alive = ik[:, I.ALIVE] == 1
+    assert np.any(ik[alive, I.LANE] != start_lanes[alive]), "nobody changed lanes in 100 ticks"
     if name == "cutin":
         assert n_events > 0

@@ -8,7 +8,7 @@ sweep. It is slow and only meant for tests: `tests/test_traffic_reference.py` ho
 to it (float tables to rounding, int tables and cut-in events exactly) on states of the scenario.
 
 Decisions are Jacobi, as in the kernels: every row decides on the start-of-tick state. The only
-writes a row's decision reads back are its own (the policy's F_TIMER and I_CUTTING before its
+writes a row's decision reads back are its own (the policy's F.TIMER and I.CUTTING before its
 steering reads the running move), so the stages below run one after the other on all rows.
 """
 
@@ -16,70 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from roguesim.envs.traffic_arrays import (
-    E_BRAKING,
-    E_FOLLOWER,
-    E_FROM,
-    E_GAP_FRONT,
-    E_GAP_REAR,
-    E_ROW,
-    E_TO,
-    F_A,
-    F_ACC,
-    F_ACC_MAX,
-    F_ATH,
-    F_B,
-    F_BIAS,
-    F_BRAKE_MAX,
-    F_CLOCK,
-    F_CUT_CLEAR,
-    F_CUT_DUR,
-    F_CUT_NEXT,
-    F_CUT_TGAP,
-    F_DIAG,
-    F_HEADING,
-    F_IMPACT_X,
-    F_IMPACT_Y,
-    F_LATE_B,
-    F_LC_DELAY,
-    F_LC_DUR,
-    F_LENGTH,
-    F_MOVE_DUR,
-    F_MOVE_FROM,
-    F_MOVE_START,
-    F_N1_AMP,
-    F_N1_PH,
-    F_N1_W,
-    F_N2_AMP,
-    F_N2_PH,
-    F_N2_W,
-    F_POLITE,
-    F_RIGHT_LOOK,
-    F_S0,
-    F_SAFE_B,
-    F_SPEED,
-    F_STEER,
-    F_T,
-    F_TIMER,
-    F_V0,
-    F_VMAX,
-    F_WIDTH,
-    F_X,
-    F_Y,
-    I_ALIVE,
-    I_CRASHED,
-    I_CUTTING,
-    I_EXTERNAL,
-    I_HEAVY,
-    I_HUMAN,
-    I_IMPACT,
-    I_KIND,
-    I_LANE,
-    I_MOVE_LANE,
-    I_TARGET,
-    K_CUTIN,
-    N_EVENT,
-)
+from roguesim.envs.traffic_arrays import K_CUTIN, N_EVENT, E, F, I
 from roguesim.envs.traffic_kernels import (
     ABORT_DURATION,
     EMERGENCY_GAP,
@@ -121,32 +58,32 @@ def _iidm(v: np.ndarray, v0: np.ndarray, z: np.ndarray, a: np.ndarray, b: np.nda
 def _gap_ratio(
     f: np.ndarray, p: np.ndarray, v: np.ndarray, v_front: np.ndarray, gap: np.ndarray
 ) -> np.ndarray:
-    """s*/s with the parameters of rows `p` (F_LATE_B > 0: the tailgater's late, kinematic approach)."""
+    """s*/s with the parameters of rows `p` (F.LATE_B > 0: the tailgater's late, kinematic approach)."""
     dv = v - v_front
-    late = f[p, F_LATE_B]
+    late = f[p, F.LATE_B]
     with np.errstate(**_QUIET):
-        tailgating = v * f[p, F_T] + np.where(dv > 0.0, dv * dv / (2.0 * late), 0.0)
-        plain = v * f[p, F_T] + v * dv / (2.0 * np.sqrt(f[p, F_A] * f[p, F_B]))
+        tailgating = v * f[p, F.T] + np.where(dv > 0.0, dv * dv / (2.0 * late), 0.0)
+        plain = v * f[p, F.T] + v * dv / (2.0 * np.sqrt(f[p, F.A] * f[p, F.B]))
     dynamic = np.where(late > 0.0, tailgating, plain)
-    s_star = f[p, F_S0] + np.where(dynamic > 0.0, dynamic, 0.0)
+    s_star = f[p, F.S0] + np.where(dynamic > 0.0, dynamic, 0.0)
     return s_star / np.where(gap > 0.1, gap, 0.1)
 
 
 def _idm(f: np.ndarray, p: np.ndarray, r: np.ndarray, lead: np.ndarray) -> np.ndarray:
     """IIDM acceleration of rows `r` behind rows `lead` (-1: free road) with the parameters of rows `p`."""
-    v = np.maximum(f[r, F_SPEED], 0.0)
-    v0 = np.maximum(f[r, F_V0], 0.0)
+    v = np.maximum(f[r, F.SPEED], 0.0)
+    v0 = np.maximum(f[r, F.V0], 0.0)
     v0 = np.where(v0 > 1e-2, v0, 1e-2)
-    a, b = f[p, F_A], f[p, F_B]
+    a, b = f[p, F.A], f[p, F.B]
     has = lead >= 0
     ld = np.where(has, lead, 0)  # any valid row where there is no leader; its values are discarded
     gap = _gap(f, r, ld)
-    v_front = f[ld, F_SPEED]
+    v_front = f[ld, F.SPEED]
     acc = _iidm(v, v0, np.where(has, _gap_ratio(f, p, v, v_front, gap), 0.0), a, b)
     # Emergency layer: the constant deceleration that stops the closing EMERGENCY_GAP short of a
     # leader that keeps braking as it does now, when that is harder than both b and IIDM.
     dv = v - v_front
-    lead_acc = np.where(f[ld, F_ACC] < 0.0, f[ld, F_ACC], 0.0)
+    lead_acc = np.where(f[ld, F.ACC] < 0.0, f[ld, F.ACC], 0.0)
     room = gap - EMERGENCY_GAP
     need = lead_acc - dv * dv / (2.0 * np.where(room > 0.1, room, 0.1))
     return np.where(has & (dv > 0.0) & (need < -b) & (need < acc), need, acc)
@@ -156,12 +93,12 @@ def _follower_acc(
     f: np.ndarray, i: np.ndarray, asker: np.ndarray, r: np.ndarray, lead: np.ndarray
 ) -> np.ndarray:
     """IDM of rows `r` behind `lead`: a human row with its own parameters, any other with the asker's."""
-    return _idm(f, np.where(i[r, I_HUMAN] != 0, r, asker), r, lead)
+    return _idm(f, np.where(i[r, I.HUMAN] != 0, r, asker), r, lead)
 
 
 def _gap(f: np.ndarray, back: np.ndarray, front: np.ndarray) -> np.ndarray:
     """Bumper-to-bumper distance from rows `back` to rows `front` along x [m]."""
-    return f[front, F_X] - f[back, F_X] - (f[back, F_LENGTH] + f[front, F_LENGTH]) / 2
+    return f[front, F.X] - f[back, F.X] - (f[back, F.LENGTH] + f[front, F.LENGTH]) / 2
 
 
 # ----- neighbours ----------------------------------------------------------------------------------------
@@ -172,9 +109,9 @@ def neighbour_tables(f: np.ndarray, i: np.ndarray, lanes: int, width: float) -> 
     # From all pairs at once: the leader is the nearest lane member at or ahead of the row's x (ties:
     # highest row), the follower the nearest member strictly behind (ties: lowest row).
     n = f.shape[0]
-    x, y = f[:, F_X], f[:, F_Y]
+    x, y = f[:, F.X], f[:, F.Y]
     centres = np.arange(lanes) * width
-    member = (i[:, I_ALIVE] != 0)[None, :] & (
+    member = (i[:, I.ALIVE] != 0)[None, :] & (
         np.abs(y[None, :] - centres[:, None]) <= width / 2 + LANE_MARGIN
     )
     others = ~np.eye(n, dtype=bool)  # [asker, candidate]
@@ -203,7 +140,7 @@ def _safe_in(
     """HumanDriver._safe_in for rows `r` into lanes `k` (gaps of s0, no braking beyond `braking`)."""
     front, rear = nb[0][k, r], nb[1][k, r]
     fr, re = np.maximum(front, 0), np.maximum(rear, 0)
-    s0 = f[r, F_S0]
+    s0 = f[r, F.S0]
     bad_front = (front >= 0) & ((_gap(f, r, fr) < s0) | (_idm(f, r, r, front) < -braking))
     bad_rear = (rear >= 0) & ((_gap(f, re, r) < s0) | (_follower_acc(f, i, r, re, r) < -braking))
     return ~(bad_front | bad_rear)
@@ -211,11 +148,11 @@ def _safe_in(
 
 def _mobil_margin(f: np.ndarray, i: np.ndarray, nb: Neighbours, r: np.ndarray, k: np.ndarray) -> np.ndarray:
     """HumanDriver.mobil_margin for rows `r` into (existing) lanes `k`; NaN where not allowed."""
-    lane = i[r, I_LANE]
+    lane = i[r, I.LANE]
     new_front, new_rear = nb[0][k, r], nb[1][k, r]
     old_front, old_rear = nb[0][lane, r], nb[1][lane, r]
     nr, orr = np.maximum(new_rear, 0), np.maximum(old_rear, 0)
-    p = f[r, F_POLITE]
+    p = f[r, F.POLITE]
     gain = _idm(f, r, r, new_front) - _idm(f, r, r, old_front)
     # Added in the kernel's order; adding 0.0 where a follower is missing leaves the sum as it is.
     with np.errstate(**_QUIET):
@@ -225,16 +162,16 @@ def _mobil_margin(f: np.ndarray, i: np.ndarray, nb: Neighbours, r: np.ndarray, k
     gain = gain + np.where(old_rear >= 0, old_term, 0.0)
     right = k > lane
     nf = np.maximum(new_front, 0)
-    speed = f[r, F_SPEED]
-    # A move right onto a slower leader reached within F_RIGHT_LOOK seconds would only pull out again.
+    speed = f[r, F.SPEED]
+    # A move right onto a slower leader reached within F.RIGHT_LOOK seconds would only pull out again.
     veto = (
         right
         & (new_front >= 0)
-        & (f[nf, F_SPEED] < speed)
-        & (_gap(f, r, nf) < f[r, F_RIGHT_LOOK] * (speed - f[nf, F_SPEED]))
+        & (f[nf, F.SPEED] < speed)
+        & (_gap(f, r, nf) < f[r, F.RIGHT_LOOK] * (speed - f[nf, F.SPEED]))
     )
-    margin = np.where(right, gain - f[r, F_ATH] + f[r, F_BIAS], gain - f[r, F_ATH] - f[r, F_BIAS])
-    refused = ((i[r, I_HEAVY] != 0) & (k == 0)) | ~_safe_in(f, i, nb, r, k, f[r, F_SAFE_B]) | veto
+    margin = np.where(right, gain - f[r, F.ATH] + f[r, F.BIAS], gain - f[r, F.ATH] - f[r, F.BIAS])
+    refused = ((i[r, I.HEAVY] != 0) & (k == 0)) | ~_safe_in(f, i, nb, r, k, f[r, F.SAFE_B]) | veto
     return np.where(refused, np.nan, margin)
 
 
@@ -253,40 +190,40 @@ def _merge_conflict(
     far = 2 * k - lane
     exists = (far >= 0) & (far < lanes)
     far = np.clip(far, 0, lanes - 1)
-    reach = np.maximum(30.0, 2.0 * f[r, F_SPEED])
+    reach = np.maximum(30.0, 2.0 * f[r, F.SPEED])
     conflict = np.zeros(r.shape, dtype=bool)
     for other in (nb[0][far, r], nb[1][far, r]):
         o = np.maximum(other, 0)
-        d = f[o, F_X] - f[r, F_X]
-        close = np.abs(d) - (f[r, F_LENGTH] + f[o, F_LENGTH]) / 2 < reach
+        d = f[o, F.X] - f[r, F.X]
+        close = np.abs(d) - (f[r, F.LENGTH] + f[o, F.LENGTH]) / 2 < reach
         conflict |= exists & (other >= 0) & (targets[o] == k) & close & ((d > 0) | (not ahead_only))
     return conflict
 
 
 def _side_lane_ok(i: np.ndarray, r: np.ndarray, k: np.ndarray, lanes: int) -> np.ndarray:
     """Lane `k` exists and row r may drive in it (heavy vehicles never in lane 0)."""
-    return (k >= 0) & (k < lanes) & ~((i[r, I_HEAVY] != 0) & (k == 0))
+    return (k >= 0) & (k < lanes) & ~((i[r, I.HEAVY] != 0) & (k == 0))
 
 
 def _lane_policy(
     f: np.ndarray, i: np.ndarray, nb: Neighbours, lanes: int, targets: np.ndarray, r: np.ndarray
 ) -> np.ndarray:
-    """HumanDriver.change_lane_policy for rows `r`: their targets after this tick (resets F_TIMER)."""
-    t = f[r, F_CLOCK]
-    lane, target = i[r, I_LANE], targets[r]
-    moving = t - f[r, F_MOVE_START] < f[r, F_MOVE_DUR]
+    """HumanDriver.change_lane_policy for rows `r`: their targets after this tick (resets F.TIMER)."""
+    t = f[r, F.CLOCK]
+    lane, target = i[r, I.LANE], targets[r]
+    moving = t - f[r, F.MOVE_START] < f[r, F.MOVE_DUR]
     out = target.copy()
     # A lane change still in its first lane is aborted when the target lane stops being safe.
     running = moving & (lane != target)
     rm, tm, lm = r[running], target[running], lane[running]
-    still_safe = _safe_in(f, i, nb, rm, tm, f[rm, F_BRAKE_MAX] / 2) & ~_merge_conflict(
+    still_safe = _safe_in(f, i, nb, rm, tm, f[rm, F.BRAKE_MAX] / 2) & ~_merge_conflict(
         f, nb, lanes, targets, rm, tm, lm, True
     )
     out[running] = np.where(still_safe, tm, lm)
-    # A decision every F_LC_DELAY (highway-env's do_every), once no move runs and the lane is reached.
-    due = ~moving & (lane == target) & (f[r, F_LC_DELAY] < f[r, F_TIMER])
-    f[r[due], F_TIMER] = 0.0
-    deciding = due & ~(f[r, F_SPEED] < 1.0)
+    # A decision every F.LC_DELAY (highway-env's do_every), once no move runs and the lane is reached.
+    due = ~moving & (lane == target) & (f[r, F.LC_DELAY] < f[r, F.TIMER])
+    f[r[due], F.TIMER] = 0.0
+    deciding = due & ~(f[r, F.SPEED] < 1.0)
     rd, ld = r[deciding], lane[deciding]
     best = np.full(rd.shape, -1, dtype=np.int64)
     best_margin = np.zeros(rd.shape)
@@ -308,7 +245,7 @@ def _cut_in(
 ) -> tuple[np.ndarray, np.ndarray]:
     """CutInBehaviour._cut_in for rows `r`: (the lane cut into or -1, each row's event)."""
     # The adjacent gap MOBIL refuses but the body fits, whose follower would reach r soonest.
-    lane, speed = i[r, I_LANE], f[r, F_SPEED]
+    lane, speed = i[r, I.LANE], f[r, F.SPEED]
     best = np.full(r.shape, -1, dtype=np.int64)
     best_urgency = np.full(r.shape, np.inf)
     best_front_gap, best_rear_gap = np.zeros(r.shape), np.zeros(r.shape)
@@ -321,11 +258,11 @@ def _cut_in(
         fr, re = np.maximum(front, 0), np.maximum(rear, 0)
         gap_front = np.where(front >= 0, _gap(f, r, fr), np.inf)
         gap_rear = np.where(rear >= 0, _gap(f, re, r), np.inf)
-        v_rear = np.where(rear >= 0, f[re, F_SPEED], 0.0)
-        ok &= ~(gap_front < np.maximum(f[r, F_CUT_CLEAR], f[r, F_CUT_TGAP] * speed))
-        ok &= ~(gap_rear < np.maximum(f[r, F_CUT_CLEAR], f[r, F_CUT_TGAP] * v_rear))
+        v_rear = np.where(rear >= 0, f[re, F.SPEED], 0.0)
+        ok &= ~(gap_front < np.maximum(f[r, F.CUT_CLEAR], f[r, F.CUT_TGAP] * speed))
+        ok &= ~(gap_rear < np.maximum(f[r, F.CUT_CLEAR], f[r, F.CUT_TGAP] * v_rear))
         closing = v_rear - speed
-        brake = np.where(rear >= 0, f[re, F_BRAKE_MAX], 6.0)
+        brake = np.where(rear >= 0, f[re, F.BRAKE_MAX], 6.0)
         with np.errstate(**_QUIET):
             stop = closing * closing / (2 * (gap_rear - 1.0))
             urgency = np.where(closing > 0, gap_rear / closing, gap_rear / np.maximum(v_rear, 1.0) + 10.0)
@@ -339,14 +276,14 @@ def _cut_in(
         best_rear_gap = np.where(take, gap_rear, best_rear_gap)
         best_rear = np.where(take, rear, best_rear)
     events = np.zeros((r.size, N_EVENT))
-    events[:, E_ROW], events[:, E_FROM], events[:, E_TO] = r, lane, best
-    events[:, E_GAP_FRONT], events[:, E_GAP_REAR], events[:, E_FOLLOWER] = (
+    events[:, E.ROW], events[:, E.FROM], events[:, E.TO] = r, lane, best
+    events[:, E.GAP_FRONT], events[:, E.GAP_REAR], events[:, E.FOLLOWER] = (
         best_front_gap,
         best_rear_gap,
         best_rear,
     )
     rr = np.maximum(best_rear, 0)
-    events[:, E_BRAKING] = np.where(best_rear >= 0, _follower_acc(f, i, r, rr, r), 0.0)
+    events[:, E.BRAKING] = np.where(best_rear >= 0, _follower_acc(f, i, r, rr, r), 0.0)
     return best, events
 
 
@@ -364,42 +301,42 @@ def _min_jerk(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _lateral_reference(f: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Offset from the target lane's centre [m] rows `r` steer to, and its rate [m/s]."""
-    t = f[r, F_CLOCK]
-    a1 = f[r, F_N1_W] * t + f[r, F_N1_PH]
-    a2 = f[r, F_N2_W] * t + f[r, F_N2_PH]
-    offset = f[r, F_N1_AMP] * np.sin(a1) + f[r, F_N2_AMP] * np.sin(a2)
-    rate = f[r, F_N1_AMP] * f[r, F_N1_W] * np.cos(a1) + f[r, F_N2_AMP] * f[r, F_N2_W] * np.cos(a2)
-    duration, start = f[r, F_MOVE_DUR], f[r, F_MOVE_START]
+    t = f[r, F.CLOCK]
+    a1 = f[r, F.N1_W] * t + f[r, F.N1_PH]
+    a2 = f[r, F.N2_W] * t + f[r, F.N2_PH]
+    offset = f[r, F.N1_AMP] * np.sin(a1) + f[r, F.N2_AMP] * np.sin(a2)
+    rate = f[r, F.N1_AMP] * f[r, F.N1_W] * np.cos(a1) + f[r, F.N2_AMP] * f[r, F.N2_W] * np.cos(a2)
+    duration, start = f[r, F.MOVE_DUR], f[r, F.MOVE_START]
     u = (t - start) / duration  # inf with no move yet (start -inf)
     ramp, slope = _min_jerk(u)
     gliding = u < 1.0
-    offset = np.where(gliding, offset + f[r, F_MOVE_FROM] * (1.0 - ramp), offset)
-    rate = np.where(gliding, rate - f[r, F_MOVE_FROM] * slope / duration, rate)
+    offset = np.where(gliding, offset + f[r, F.MOVE_FROM] * (1.0 - ramp), offset)
+    rate = np.where(gliding, rate - f[r, F.MOVE_FROM] * slope / duration, rate)
     return offset, rate
 
 
 def _steering(f: np.ndarray, i: np.ndarray, width: float, r: np.ndarray, target: np.ndarray) -> np.ndarray:
     """HumanDriver.steering_control of rows `r` towards lanes `target` (a new target starts a move)."""
     # A new move lasts ABORT_DURATION when one still runs (an abort), else the cut-in's or the driver's.
-    lateral = f[r, F_Y] - target * width
-    new = target != i[r, I_MOVE_LANE]
+    lateral = f[r, F.Y] - target * width
+    new = target != i[r, I.MOVE_LANE]
     rn = r[new]
-    aborted = f[rn, F_CLOCK] - f[rn, F_MOVE_START] < f[rn, F_MOVE_DUR]
-    duration = np.where(i[rn, I_CUTTING] != 0, f[rn, F_CUT_DUR], f[rn, F_LC_DUR])
-    i[rn, I_MOVE_LANE] = target[new]
-    f[rn, F_MOVE_START] = f[rn, F_CLOCK]
-    f[rn, F_MOVE_DUR] = np.where(aborted, ABORT_DURATION, duration)
+    aborted = f[rn, F.CLOCK] - f[rn, F.MOVE_START] < f[rn, F.MOVE_DUR]
+    duration = np.where(i[rn, I.CUTTING] != 0, f[rn, F.CUT_DUR], f[rn, F.LC_DUR])
+    i[rn, I.MOVE_LANE] = target[new]
+    f[rn, F.MOVE_START] = f[rn, F.CLOCK]
+    f[rn, F.MOVE_DUR] = np.where(aborted, ABORT_DURATION, duration)
     # The move starts where the vehicle is: its offset now less the wander it keeps on top.
-    f[rn, F_MOVE_FROM] = 0.0
-    f[rn, F_MOVE_FROM] = lateral[new] - _lateral_reference(f, rn)[0]
+    f[rn, F.MOVE_FROM] = 0.0
+    f[rn, F.MOVE_FROM] = lateral[new] - _lateral_reference(f, rn)[0]
     offset, rate = _lateral_reference(f, r)
     command = -KP_LATERAL * (lateral - offset) + rate
-    v = f[r, F_SPEED]
+    v = f[r, F.SPEED]
     speed = np.where(np.abs(v) > 1e-2, v, np.where(v >= 0, 1e-2, -1e-2))  # highway-env's not_zero
     heading_command = np.arcsin(np.clip(command / speed, -1.0, 1.0))
     heading_ref = np.clip(heading_command, -np.pi / 4, np.pi / 4)
-    error = (heading_ref - f[r, F_HEADING] + np.pi) % (2 * np.pi) - np.pi
-    slip = np.arcsin(np.clip(f[r, F_LENGTH] / 2 / speed * (KP_HEADING * error), -1.0, 1.0))
+    error = (heading_ref - f[r, F.HEADING] + np.pi) % (2 * np.pi) - np.pi
+    slip = np.arcsin(np.clip(f[r, F.LENGTH] / 2 / speed * (KP_HEADING * error), -1.0, 1.0))
     return np.clip(np.arctan(2 * np.tan(slip)), -MAX_STEERING, MAX_STEERING)
 
 
@@ -408,85 +345,85 @@ def _steering(f: np.ndarray, i: np.ndarray, width: float, r: np.ndarray, target:
 
 def decide(f: np.ndarray, i: np.ndarray, lanes: int, width: float, events: np.ndarray) -> int:
     """Every kernel-driven row's target lane, steering and acceleration; returns the cut-in events."""
-    # Events are written to `events` in row order; a cut-in leaves F_CUT_NEXT at inf for the caller.
+    # Events are written to `events` in row order; a cut-in leaves F.CUT_NEXT at inf for the caller.
     nb = neighbour_tables(f, i, lanes, width)
-    targets = i[:, I_TARGET].copy()  # everyone decides on the targets as they were
-    rows = np.flatnonzero((i[:, I_ALIVE] != 0) & (i[:, I_EXTERNAL] == 0) & (i[:, I_CRASHED] == 0))
+    targets = i[:, I.TARGET].copy()  # everyone decides on the targets as they were
+    rows = np.flatnonzero((i[:, I.ALIVE] != 0) & (i[:, I.EXTERNAL] == 0) & (i[:, I.CRASHED] == 0))
     target = np.full(rows.shape, -1, dtype=np.int64)
 
     # Cut-in rogues: a cut-in is committed (never aborted) until its move ends; then, at the drawn
     # time, one is attempted, and with no gap the next look is a second later.
-    cutin = i[rows, I_KIND] == K_CUTIN
-    t = f[rows, F_CLOCK]
-    moving = t - f[rows, F_MOVE_START] < f[rows, F_MOVE_DUR]
-    cutting = cutin & (i[rows, I_CUTTING] != 0)
+    cutin = i[rows, I.KIND] == K_CUTIN
+    t = f[rows, F.CLOCK]
+    moving = t - f[rows, F.MOVE_START] < f[rows, F.MOVE_DUR]
+    cutting = cutin & (i[rows, I.CUTTING] != 0)
     committed = cutting & moving
     target[committed] = targets[rows[committed]]
-    i[rows[cutting & ~moving], I_CUTTING] = 0
-    attempt = cutin & ~committed & ~moving & (t >= f[rows, F_CUT_NEXT])
-    fast_enough = attempt & (f[rows, F_SPEED] >= 1)
+    i[rows[cutting & ~moving], I.CUTTING] = 0
+    attempt = cutin & ~committed & ~moving & (t >= f[rows, F.CUT_NEXT])
+    fast_enough = attempt & (f[rows, F.SPEED] >= 1)
     lane_cut, found = _cut_in(f, i, nb, lanes, rows[fast_enough])
     cut = np.full(rows.shape, -1, dtype=np.int64)
     cut[fast_enough] = lane_cut
     success = attempt & (cut >= 0)
     n_events = int(np.count_nonzero(success))
     events[:n_events] = found[lane_cut >= 0]  # rows ascend, so events are numbered in row order
-    i[rows[success], I_CUTTING] = 1
-    f[rows[success], F_CUT_NEXT] = np.inf
+    i[rows[success], I.CUTTING] = 1
+    f[rows[success], F.CUT_NEXT] = np.inf
     target[success] = cut[success]
     failed = attempt & ~success
-    f[rows[failed], F_CUT_NEXT] = t[failed] + 1.0
+    f[rows[failed], F.CUT_NEXT] = t[failed] + 1.0
 
-    # Everyone else: the human driver's policy (after the cut-in branch, which may have reset I_CUTTING).
+    # Everyone else: the human driver's policy (after the cut-in branch, which may have reset I.CUTTING).
     human = target < 0
     target[human] = _lane_policy(f, i, nb, lanes, targets, rows[human])
 
-    steer = _steering(f, i, width, rows, target)  # reads this tick's I_CUTTING and writes the F_MOVE_*
-    lane = i[rows, I_LANE]
+    steer = _steering(f, i, width, rows, target)  # reads this tick's I.CUTTING and writes the F.MOVE_*
+    lane = i[rows, I.LANE]
     acc = _idm(f, rows, rows, nb[0][lane, rows])
     acc = np.where(lane != target, np.minimum(acc, _idm(f, rows, rows, nb[0][target, rows])), acc)
-    acc = np.minimum(np.maximum(acc, -f[rows, F_BRAKE_MAX]), f[rows, F_ACC_MAX])
-    i[rows, I_TARGET] = target
-    f[rows, F_ACC] = acc
-    f[rows, F_STEER] = steer
+    acc = np.minimum(np.maximum(acc, -f[rows, F.BRAKE_MAX]), f[rows, F.ACC_MAX])
+    i[rows, I.TARGET] = target
+    f[rows, F.ACC] = acc
+    f[rows, F.STEER] = steer
     return n_events
 
 
 def move(f: np.ndarray, i: np.ndarray, lanes: int, width: float, dt: float) -> None:
     """Vehicle.step for every kernel-driven row: clip the action, bicycle model, pending impact, lane."""
-    r = np.flatnonzero((i[:, I_ALIVE] != 0) & (i[:, I_EXTERNAL] == 0))
-    v = f[r, F_SPEED]
-    crashed = i[r, I_CRASHED] != 0
-    acc = np.where(crashed, -v, f[r, F_ACC])  # a wreck brakes to a stop, straight on
-    steer = np.where(crashed, 0.0, f[r, F_STEER])
-    vmax = f[r, F_VMAX]
+    r = np.flatnonzero((i[:, I.ALIVE] != 0) & (i[:, I.EXTERNAL] == 0))
+    v = f[r, F.SPEED]
+    crashed = i[r, I.CRASHED] != 0
+    acc = np.where(crashed, -v, f[r, F.ACC])  # a wreck brakes to a stop, straight on
+    steer = np.where(crashed, 0.0, f[r, F.STEER])
+    vmax = f[r, F.VMAX]
     acc = np.where(v > vmax, np.minimum(acc, vmax - v), np.where(v < 0.0, np.maximum(acc, -v), acc))
-    f[r, F_ACC], f[r, F_STEER] = acc, steer
+    f[r, F.ACC], f[r, F.STEER] = acc, steer
     beta = np.arctan(0.5 * np.tan(steer))
-    h = f[r, F_HEADING]
-    f[r, F_X] = f[r, F_X] + v * np.cos(h + beta) * dt
-    f[r, F_Y] = f[r, F_Y] + v * np.sin(h + beta) * dt
-    hit = r[i[r, I_IMPACT] != 0]  # the collision push of the last tick, then the row is a wreck
-    f[hit, F_X] = f[hit, F_X] + f[hit, F_IMPACT_X]
-    f[hit, F_Y] = f[hit, F_Y] + f[hit, F_IMPACT_Y]
-    f[hit, F_IMPACT_X] = 0.0
-    f[hit, F_IMPACT_Y] = 0.0
-    i[hit, I_IMPACT] = 0
-    i[hit, I_CRASHED] = 1
-    f[r, F_HEADING] = h + v * np.sin(beta) / (f[r, F_LENGTH] / 2) * dt
-    f[r, F_SPEED] = v + acc * dt
-    f[r, F_CLOCK] = f[r, F_CLOCK] + dt
-    f[r, F_TIMER] = f[r, F_TIMER] + dt
+    h = f[r, F.HEADING]
+    f[r, F.X] = f[r, F.X] + v * np.cos(h + beta) * dt
+    f[r, F.Y] = f[r, F.Y] + v * np.sin(h + beta) * dt
+    hit = r[i[r, I.IMPACT] != 0]  # the collision push of the last tick, then the row is a wreck
+    f[hit, F.X] = f[hit, F.X] + f[hit, F.IMPACT_X]
+    f[hit, F.Y] = f[hit, F.Y] + f[hit, F.IMPACT_Y]
+    f[hit, F.IMPACT_X] = 0.0
+    f[hit, F.IMPACT_Y] = 0.0
+    i[hit, I.IMPACT] = 0
+    i[hit, I.CRASHED] = 1
+    f[r, F.HEADING] = h + v * np.sin(beta) / (f[r, F.LENGTH] / 2) * dt
+    f[r, F.SPEED] = v + acc * dt
+    f[r, F.CLOCK] = f[r, F.CLOCK] + dt
+    f[r, F.TIMER] = f[r, F.TIMER] + dt
     # Closest lane centre, the first on ties (argmin keeps the first).
-    i[r, I_LANE] = np.argmin(np.abs(f[r, F_Y][:, None] - np.arange(lanes)[None, :] * width), axis=1)
+    i[r, I.LANE] = np.argmin(np.abs(f[r, F.Y][:, None] - np.arange(lanes)[None, :] * width), axis=1)
 
 
 def _corners(f: np.ndarray, r: np.ndarray) -> np.ndarray:
     """Body corners (rows, 4, 2) of rows `r`: rear right, rear left, front left, front right."""
-    c, s = np.cos(f[r, F_HEADING])[:, None], np.sin(f[r, F_HEADING])[:, None]
-    lx = np.array([-1.0, -1.0, 1.0, 1.0])[None, :] * f[r, F_LENGTH][:, None] / 2
-    ly = np.array([-1.0, 1.0, 1.0, -1.0])[None, :] * f[r, F_WIDTH][:, None] / 2
-    return np.stack((c * lx - s * ly + f[r, F_X][:, None], s * lx + c * ly + f[r, F_Y][:, None]), axis=2)
+    c, s = np.cos(f[r, F.HEADING])[:, None], np.sin(f[r, F.HEADING])[:, None]
+    lx = np.array([-1.0, -1.0, 1.0, 1.0])[None, :] * f[r, F.LENGTH][:, None] / 2
+    ly = np.array([-1.0, 1.0, 1.0, -1.0])[None, :] * f[r, F.WIDTH][:, None] / 2
+    return np.stack((c * lx - s * ly + f[r, F.X][:, None], s * lx + c * ly + f[r, F.Y][:, None]), axis=2)
 
 
 def _interval_distance(
@@ -501,9 +438,9 @@ def _polygons(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """are_polygons_intersecting for pairs (p, q) over dt: (hit, will hit, translation x, translation y)."""
     pa, pb = _corners(f, p), _corners(f, q)
-    dax, day = f[p, F_SPEED] * np.cos(f[p, F_HEADING]) * dt, f[p, F_SPEED] * np.sin(f[p, F_HEADING]) * dt
-    dbx, dby = f[q, F_SPEED] * np.cos(f[q, F_HEADING]) * dt, f[q, F_SPEED] * np.sin(f[q, F_HEADING]) * dt
-    cx, cy = f[p, F_X] - f[q, F_X], f[p, F_Y] - f[q, F_Y]  # centre difference
+    dax, day = f[p, F.SPEED] * np.cos(f[p, F.HEADING]) * dt, f[p, F.SPEED] * np.sin(f[p, F.HEADING]) * dt
+    dbx, dby = f[q, F.SPEED] * np.cos(f[q, F.HEADING]) * dt, f[q, F.SPEED] * np.sin(f[q, F.HEADING]) * dt
+    cx, cy = f[p, F.X] - f[q, F.X], f[p, F.Y] - f[q, F.Y]  # centre difference
     intersecting = np.ones(p.shape, dtype=bool)
     will = np.ones(p.shape, dtype=bool)
     min_distance = np.full(p.shape, np.inf)
@@ -535,13 +472,13 @@ def _polygons(
 
 def collide(f: np.ndarray, i: np.ndarray, dt: float) -> int:
     """Road.step's collision pass in (lower row, higher row) order; returns how many rows crashed."""
-    rows = np.flatnonzero(i[:, I_ALIVE])
+    rows = np.flatnonzero(i[:, I.ALIVE])
     if rows.size < 2:
         return 0
-    x, y = f[rows, F_X], f[rows, F_Y]
+    x, y = f[rows, F.X], f[rows, F.Y]
     dx, dy = x[None, :] - x[:, None], y[None, :] - y[:, None]  # [lower, higher]: higher minus lower
     # Vehicle._is_colliding's circle pre-check, with the lower row's speed (it is `self`).
-    radius = (f[rows, F_DIAG][:, None] + f[rows, F_DIAG][None, :]) / 2 + f[rows, F_SPEED][:, None] * dt
+    radius = (f[rows, F.DIAG][:, None] + f[rows, F.DIAG][None, :]) / 2 + f[rows, F.SPEED][:, None] * dt
     # All pairs: the kernel's sweep along x only skips pairs this circle test would refuse anyway.
     near = np.triu(~(np.sqrt(dx * dx + dy * dy) > radius), 1)
     a, b = np.nonzero(near)  # row-major: lexicographic (lower row, higher row)
@@ -551,13 +488,13 @@ def collide(f: np.ndarray, i: np.ndarray, dt: float) -> int:
     hit, will, tx, ty = _polygons(f, p, q, dt)
     # Pair by pair in order: a row in two collisions keeps the push of the later pair.
     for k in np.flatnonzero(will):
-        f[p[k], F_IMPACT_X], f[p[k], F_IMPACT_Y] = tx[k] / 2, ty[k] / 2
-        f[q[k], F_IMPACT_X], f[q[k], F_IMPACT_Y] = -tx[k] / 2, -ty[k] / 2
-    i[p[will], I_IMPACT] = 1
-    i[q[will], I_IMPACT] = 1
+        f[p[k], F.IMPACT_X], f[p[k], F.IMPACT_Y] = tx[k] / 2, ty[k] / 2
+        f[q[k], F.IMPACT_X], f[q[k], F.IMPACT_Y] = -tx[k] / 2, -ty[k] / 2
+    i[p[will], I.IMPACT] = 1
+    i[q[will], I.IMPACT] = 1
     wrecked = np.unique(np.concatenate((p[hit], q[hit])))
-    crashed = int(np.count_nonzero(i[wrecked, I_CRASHED] == 0))
-    i[wrecked, I_CRASHED] = 1
+    crashed = int(np.count_nonzero(i[wrecked, I.CRASHED] == 0))
+    i[wrecked, I.CRASHED] = 1
     return crashed
 
 

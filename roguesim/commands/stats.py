@@ -295,14 +295,14 @@ def _place_rows(env, follower: str, standing: str, speed: float) -> Callable[[],
 
     from roguesim.envs.array_road import driver_row
     from roguesim.envs.config import VEHICLE_CLASSES
-    from roguesim.envs.traffic_arrays import F_DIAG, F_LENGTH, F_SPEED, F_V0, F_WIDTH, F_X, I_CRASHED, I_VID
+    from roguesim.envs.traffic_arrays import F, I
 
     road = env.road
     f, i = road.traffic.f, road.traffic.i
     other = int(road.traffic.alive_rows()[1])
     c = VEHICLE_CLASSES[standing]
-    f[0, F_LENGTH], f[0, F_WIDTH], f[0, F_DIAG] = c.length, c.width, math.hypot(c.length, c.width)
-    f[0, F_SPEED] = f[0, F_V0] = 0.0
+    f[0, F.LENGTH], f[0, F.WIDTH], f[0, F.DIAG] = c.length, c.width, math.hypot(c.length, c.width)
+    f[0, F.SPEED] = f[0, F.V0] = 0.0
     params = driver_row(
         np.random.default_rng(0),
         VEHICLE_CLASSES[follower],
@@ -313,13 +313,13 @@ def _place_rows(env, follower: str, standing: str, speed: float) -> Callable[[],
         road.geometry.lane_width,
     )
     road.add_vehicle(
-        int(i[other, I_VID]), "normal", follower, 0, float(f[0, F_X]) - 400.0, speed, params, row=other
+        int(i[other, I.VID]), "normal", follower, 0, float(f[0, F.X]) - 400.0, speed, params, row=other
     )
 
     def state() -> tuple:
-        distance = f[0, F_X] - f[other, F_X]
-        gap = float(distance - (f[0, F_LENGTH] + f[other, F_LENGTH]) / 2)
-        return distance, gap, f[other, F_SPEED], bool(i[0, I_CRASHED] or i[other, I_CRASHED])
+        distance = f[0, F.X] - f[other, F.X]
+        gap = float(distance - (f[0, F.LENGTH] + f[other, F.LENGTH]) / 2)
+        return distance, gap, f[other, F.SPEED], bool(i[0, I.CRASHED] or i[other, I.CRASHED])
 
     return state
 
@@ -533,10 +533,10 @@ def plot_report(rep: dict, traj, path: str) -> None:
 
 def desired_speeds(env) -> np.ndarray:
     """Every vehicle's desired speed [m/s] in snapshot order (NaN where a vehicle has none)."""
-    from roguesim.envs.traffic_arrays import F_V0
+    from roguesim.envs.traffic_arrays import F
 
     road = env.unwrapped.road
-    return road.traffic.f[road.traffic.alive_rows(), F_V0].copy()
+    return road.traffic.f[road.traffic.alive_rows(), F.V0].copy()
 
 
 def run(args: argparse.Namespace) -> None:
