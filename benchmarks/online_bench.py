@@ -30,7 +30,8 @@ import time
 from collections.abc import Callable
 
 from roguesim import envs
-from roguesim.envs.online import OnlinePredictor, load_prediction_weights
+from roguesim.envs.online import OnlinePredictor
+from roguesim.envs.prediction_settings import load_prediction_weights
 from roguesim.envs.wrappers import RoguePredictionObservation
 
 

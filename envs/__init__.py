@@ -8,7 +8,8 @@ from gymnasium.envs.registration import register, registry
 
 from roguesim.envs.config import BEHAVIOURS, VEHICLE_CLASSES, VehicleClass
 from roguesim.envs.errors import ConfigError
-from roguesim.envs.online import OnlinePredictor, Predictions
+from roguesim.envs.online import OnlinePredictor
+from roguesim.envs.predictions import Predictions
 from roguesim.envs.rogue_highway import RogueHighwayEnv
 from roguesim.envs.snapshot import TrafficSnapshot, traffic_snapshot
 from roguesim.envs.wrappers import PREDICTIONS_ENV_ID, RoguePredictionObservation, to_ego_frame

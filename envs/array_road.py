@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections import deque
 from collections.abc import Callable
 from typing import Any
 
@@ -21,12 +20,11 @@ from highway_env.vehicle.behavior import IDMVehicle
 from highway_env.vehicle.controller import ControlledVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
-from roguesim.envs.config import VEHICLE_CLASSES, VehicleClass
-from roguesim.envs.drivers import DRIVER_MODEL, DriverModel, cutin_wait, draw_behaviour, draw_driver, is_heavy
+from roguesim.envs.config import VEHICLE_CLASSES
+from roguesim.envs.drivers import cutin_wait, is_heavy
 from roguesim.envs.traffic_arrays import (
     CLASSES,
     KIND_CODE,
-    KINDS,
     N_EVENT,
     E,
     F,
@@ -36,180 +34,7 @@ from roguesim.envs.traffic_arrays import (
     gather,
 )
 from roguesim.envs.traffic_kernels import collide, decide, lane_members, move, neighbours_at
-
-_SEGMENT = ("0", "1")  # the straight road's only segment (highway-env's straight_road_network)
-
-
-def driver_row(
-    rng: np.random.Generator,
-    vclass: VehicleClass,
-    kind: str,
-    target_speed: float,
-    rogue: dict,
-    speed_limit: float,
-    lane_width: float,
-    model: DriverModel = DRIVER_MODEL,
-) -> dict[int, float]:
-    """The float columns of one new driver: the parameters both engines draw (drivers.draw_driver,
-    then vehicles.draw_behaviour for a rogue, on `rng`), under the table's column names."""
-    p = draw_driver(rng, vclass, target_speed, model)
-    if kind != "normal":
-        p.update(
-            draw_behaviour(rng, kind, rogue, speed_limit, lane_width, vclass.width, p["COMFORT_ACC_MAX"])
-        )
-    row = {
-        F.BRAKE_MAX: p["BRAKE_MAX"],
-        F.ACC_MAX: vclass.acc_max,
-        F.B: -vclass.comfort_acc_min,
-        F.V0: p.get("target_speed", target_speed),
-        F.VMAX: p.get("MAX_SPEED", Vehicle.MAX_SPEED),
-        F.LC_DELAY: p.get("LANE_CHANGE_DELAY", IDMVehicle.LANE_CHANGE_DELAY),
-        F.LATE_B: p.get("late_braking", 0.0),
-    }
-    row.update({col: p[name] for name, col in _DRIVER_COLUMNS.items()})
-    row.update({col: p.get(name, 0.0) for name, col in _CUTIN_COLUMNS.items()})
-    # Lateral sinusoids: the lane-keeping wander, or a zig-zag's single one (w = 2 pi / period, as
-    # ZigZagBehaviour computes it).
-    if kind == "zigzag":
-        waves = ((p["zigzag_amplitude"], 2.0 * math.pi / p["zigzag_period"], p["zigzag_phase"]),)
-    else:
-        waves = p["lane_noise"]
-    for k, cols in enumerate(((F.N1_AMP, F.N1_W, F.N1_PH), (F.N2_AMP, F.N2_W, F.N2_PH))):
-        row.update(zip(cols, waves[k] if k < len(waves) else (0.0, 0.0, 0.0)))
-    return row
-
-
-# Driver parameters (drivers.draw_driver's names) and the columns that hold them.
-_DRIVER_COLUMNS = {
-    "COMFORT_ACC_MAX": F.A,
-    "TIME_WANTED": F.T,
-    "JAM_DISTANCE": F.S0,
-    "POLITENESS": F.POLITE,
-    "KEEP_RIGHT_BIAS": F.BIAS,
-    "LANE_CHANGE_MIN_ACC_GAIN": F.ATH,
-    "SAFE_BRAKING": F.SAFE_B,
-    "RIGHT_LOOKAHEAD": F.RIGHT_LOOK,
-    "LANE_CHANGE_DURATION": F.LC_DUR,
-}
-_CUTIN_COLUMNS = {
-    "cutin_rate": F.CUT_RATE,
-    "cutin_clearance": F.CUT_CLEAR,
-    "cutin_time_gap": F.CUT_TGAP,
-    "cutin_duration": F.CUT_DUR,
-    "next_cutin": F.CUT_NEXT,
-}
-
-
-class VehicleGone(RuntimeError):
-    """A VehicleView read after its vehicle left the road (recycled or removed)."""
-
-
-def _live(read: Callable[[VehicleView, int], Any], name: str) -> property:
-    """A read-only attribute of a view, read from its vehicle's row at access time."""
-
-    def get(view: VehicleView) -> Any:
-        return read(view, view.row_now())
-
-    def refuse(view: VehicleView, value: Any) -> None:
-        raise AttributeError(
-            f"VehicleView.{name} is read-only: the traffic tables (road.traffic) are the state"
-        )
-
-    return property(get, refuse, doc=f"The vehicle's {name}, read from its row when asked.")
-
-
-def _float(column: int, name: str) -> property:
-    return _live(lambda v, r: float(v.road.traffic.f[r, column]), name)
-
-
-def _lane(column: int, name: str) -> property:
-    return _live(lambda v, r: (*_SEGMENT, int(v.road.traffic.i[r, column])), name)
-
-
-class VehicleView(IDMVehicle):
-    """One traffic row seen as a highway-env IDMVehicle (for observations, rendering, user code).
-
-    A view is live: every attribute is read from its vehicle's row when it is asked for, so a view
-    kept across steps follows its vehicle; once that vehicle has left the road (recycled: its row
-    now holds another vehicle) reading it raises VehicleGone. Views are read-only (the tables are the
-    state) and cheap: made when first asked for, a road reference and two ints.
-    """
-
-    MIN_SPEED = 0.0
-    hit = False
-    impact = None
-    collidable = solid = check_collisions = True
-    route = None
-    prediction_type = "constant_steering"
-    enable_lane_change = True
-
-    def __init__(self, road: ArrayRoad, row: int) -> None:  # no IDMVehicle.__init__: nothing to copy
-        self.road = road
-        self.row = row
-        self.vehicle_id = int(road.traffic.i[row, I.VID])
-        self.log: list = []
-        self.history: deque = deque(maxlen=Vehicle.HISTORY_SIZE)
-
-    def row_now(self) -> int:
-        """The view's row, checked to still hold its vehicle (VehicleGone otherwise)."""
-        i = self.road.traffic.i
-        row = self.row
-        if row >= i.shape[0] or not i[row, I.ALIVE] or i[row, I.VID] != self.vehicle_id:
-            raise VehicleGone(
-                f"vehicle {self.vehicle_id} has left the road (recycled or removed): its view is stale"
-            )
-        return row
-
-    @property
-    def alive(self) -> bool:
-        """Whether the vehicle is still on the road (its view can be read)."""
-        i = self.road.traffic.i
-        return bool(self.row < i.shape[0] and i[self.row, I.ALIVE] and i[self.row, I.VID] == self.vehicle_id)
-
-    position = _live(lambda v, r: v.road.traffic.f[r, [F.X, F.Y]], "position")
-    heading = _float(F.HEADING, "heading")
-    speed = _float(F.SPEED, "speed")
-    LENGTH = _float(F.LENGTH, "LENGTH")
-    WIDTH = _float(F.WIDTH, "WIDTH")
-    diagonal = _float(F.DIAG, "diagonal")
-    target_speed = _float(F.V0, "target_speed")
-    MAX_SPEED = _float(F.VMAX, "MAX_SPEED")
-    ACC_MAX = _float(F.ACC_MAX, "ACC_MAX")
-    BRAKE_MAX = _float(F.BRAKE_MAX, "BRAKE_MAX")
-    COMFORT_ACC_MAX = _float(F.A, "COMFORT_ACC_MAX")
-    COMFORT_ACC_MIN = _live(lambda v, r: -float(v.road.traffic.f[r, F.B]), "COMFORT_ACC_MIN")
-    TIME_WANTED = _float(F.T, "TIME_WANTED")
-    JAM_DISTANCE = _float(F.S0, "JAM_DISTANCE")
-    POLITENESS = _float(F.POLITE, "POLITENESS")
-    timer = _float(F.TIMER, "timer")
-    lane_index = _lane(I.LANE, "lane_index")
-    target_lane_index = _lane(I.TARGET, "target_lane_index")
-    lane = _live(lambda v, r: v.road.network.get_lane((*_SEGMENT, int(v.road.traffic.i[r, I.LANE]))), "lane")
-    crashed = _live(lambda v, r: bool(v.road.traffic.i[r, I.CRASHED]), "crashed")
-    action = _live(
-        lambda v, r: {
-            "steering": float(v.road.traffic.f[r, F.STEER]),
-            "acceleration": float(v.road.traffic.f[r, F.ACC]),
-        },
-        "action",
-    )
-    vehicle_class = _live(lambda v, r: CLASSES[int(v.road.traffic.i[r, I.VCLASS])], "vehicle_class")
-    behaviour = _live(lambda v, r: KINDS[int(v.road.traffic.i[r, I.KIND])], "behaviour")
-    is_rogue = _live(lambda v, r: KINDS[int(v.road.traffic.i[r, I.KIND])] != "normal", "is_rogue")
-    color = _live(
-        lambda v, r: v.road.rogue_color if v.road.traffic.i[r, I.KIND] != KIND_CODE["normal"] else None,
-        "color",
-    )
-
-    def act(self, action: dict | str | None = None) -> None:
-        """Views do not drive: the kernels do."""
-
-    def step(self, dt: float) -> None:
-        """Views do not move: the kernels do."""
-
-    def __repr__(self) -> str:
-        state = "" if self.alive else ", gone"
-        return f"VehicleView(vehicle_id={self.vehicle_id}, row={self.row}{state})"
+from roguesim.envs.vehicle_view import SEGMENT, VehicleGone, VehicleView
 
 
 class _RoadVehicles(list):
@@ -473,10 +298,10 @@ class ArrayRoad(Road):
         ego.heading, ego.speed = float(f[F.HEADING]), float(f[F.SPEED])
         ego.action = {"steering": float(f[F.STEER]), "acceleration": float(f[F.ACC])}
         ego.crashed = bool(i[I.CRASHED])
-        ego.lane_index = (*_SEGMENT, int(i[I.LANE]))
+        ego.lane_index = (*SEGMENT, int(i[I.LANE]))
         ego.lane = self.network.get_lane(ego.lane_index)
         if isinstance(ego, ControlledVehicle):
-            ego.target_lane_index = (*_SEGMENT, int(i[I.TARGET]))
+            ego.target_lane_index = (*SEGMENT, int(i[I.TARGET]))
 
     def _cut_in_event(self, e: np.ndarray) -> None:
         """Record a cut-in (as CutInBehaviour does) and draw the rogue's next attempt."""
@@ -571,4 +396,4 @@ class ArrayRoad(Road):
         return rows, table
 
 
-__all__ = ["ArrayRoad", "VehicleView", "driver_row"]
+__all__ = ["ArrayRoad", "VehicleGone", "VehicleView"]

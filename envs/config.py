@@ -108,7 +108,7 @@ def scenario_defaults() -> dict:
         "wreck_clear_time": 10.0,
         "vehicle_mix": default_vehicle_mix(),
         "rogue": default_rogue_config(),
-        "prediction": None,  # online-prediction settings, read by envs.online
+        "prediction": None,  # online-prediction settings, read by envs.prediction_settings
         # Conflict warnings from the look-aheads (envs.conflict_warnings) in info["conflicts"]:
         # predicted bodies within this bumper-to-bumper gap [m]; None: no warnings.
         "conflict_margin": 1.0,

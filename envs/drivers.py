@@ -20,8 +20,11 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from highway_env.vehicle.behavior import IDMVehicle
+from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.config import VehicleClass
+from roguesim.envs.traffic_arrays import F
 
 HEAVY_MASS_LIMIT = 3.5  # [t] classes heavier than this keep out of the leftmost lane
 HEAVY_MAX_SPEED = 25.0  # [m/s] speed limiter of goods vehicles over 3.5 t (90 km/h)
@@ -55,7 +58,7 @@ def draw_driver(
     rng: np.random.Generator, vclass: VehicleClass, target_speed: float, model: DriverModel = DRIVER_MODEL
 ) -> dict[str, Any]:
     """One human driver's parameters, drawn with `rng` (the vehicle's own stream), under the names
-    `envs.array_road.driver_row` maps to the table's columns."""
+    `driver_row` maps to the table's columns."""
     lo, hi = model.time_headway_range
     heavy = is_heavy(vclass)
     params: dict[str, Any] = {"heavy": heavy, "BRAKE_MAX": vclass.brake_max}
@@ -137,7 +140,7 @@ def draw_behaviour(
     comfort_acc_max: float,
 ) -> dict[str, Any]:
     """A rogue's behaviour parameters from `settings` (config["rogue"]), drawn with `rng` after its
-    driver's (drivers.draw_driver), under the names `envs.array_road.driver_row` maps to the table's
+    driver's (drivers.draw_driver), under the names `driver_row` maps to the table's
     columns. `comfort_acc_max` is the driver's drawn IDM a."""
     if kind == "zigzag":
         s = settings["zigzag"]
@@ -182,3 +185,63 @@ def draw_behaviour(
             "late_braking": draw(rng, s["approach_braking"]),
         }
     return {}
+
+
+def driver_row(
+    rng: np.random.Generator,
+    vclass: VehicleClass,
+    kind: str,
+    target_speed: float,
+    rogue: dict,
+    speed_limit: float,
+    lane_width: float,
+    model: DriverModel = DRIVER_MODEL,
+) -> dict[int, float]:
+    """The float columns of one new driver: its parameters (draw_driver, then draw_behaviour for a
+    rogue, on `rng`), under the table's column names."""
+    p = draw_driver(rng, vclass, target_speed, model)
+    if kind != "normal":
+        p.update(
+            draw_behaviour(rng, kind, rogue, speed_limit, lane_width, vclass.width, p["COMFORT_ACC_MAX"])
+        )
+    row = {
+        F.BRAKE_MAX: p["BRAKE_MAX"],
+        F.ACC_MAX: vclass.acc_max,
+        F.B: -vclass.comfort_acc_min,
+        F.V0: p.get("target_speed", target_speed),
+        F.VMAX: p.get("MAX_SPEED", Vehicle.MAX_SPEED),
+        F.LC_DELAY: p.get("LANE_CHANGE_DELAY", IDMVehicle.LANE_CHANGE_DELAY),
+        F.LATE_B: p.get("late_braking", 0.0),
+    }
+    row.update({col: p[name] for name, col in _DRIVER_COLUMNS.items()})
+    row.update({col: p.get(name, 0.0) for name, col in _CUTIN_COLUMNS.items()})
+    # Lateral sinusoids: the lane-keeping wander, or a zig-zag's single one (w = 2 pi / period, as
+    # ZigZagBehaviour computes it).
+    if kind == "zigzag":
+        waves = ((p["zigzag_amplitude"], 2.0 * math.pi / p["zigzag_period"], p["zigzag_phase"]),)
+    else:
+        waves = p["lane_noise"]
+    for k, cols in enumerate(((F.N1_AMP, F.N1_W, F.N1_PH), (F.N2_AMP, F.N2_W, F.N2_PH))):
+        row.update(zip(cols, waves[k] if k < len(waves) else (0.0, 0.0, 0.0)))
+    return row
+
+
+# Driver parameters (drivers.draw_driver's names) and the columns that hold them.
+_DRIVER_COLUMNS = {
+    "COMFORT_ACC_MAX": F.A,
+    "TIME_WANTED": F.T,
+    "JAM_DISTANCE": F.S0,
+    "POLITENESS": F.POLITE,
+    "KEEP_RIGHT_BIAS": F.BIAS,
+    "LANE_CHANGE_MIN_ACC_GAIN": F.ATH,
+    "SAFE_BRAKING": F.SAFE_B,
+    "RIGHT_LOOKAHEAD": F.RIGHT_LOOK,
+    "LANE_CHANGE_DURATION": F.LC_DUR,
+}
+_CUTIN_COLUMNS = {
+    "cutin_rate": F.CUT_RATE,
+    "cutin_clearance": F.CUT_CLEAR,
+    "cutin_time_gap": F.CUT_TGAP,
+    "cutin_duration": F.CUT_DUR,
+    "next_cutin": F.CUT_NEXT,
+}

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import copy
-import functools
 import math
 from collections.abc import Mapping
 from typing import Any
@@ -14,7 +13,7 @@ from highway_env.envs.common.observation import KinematicObservation
 from highway_env.envs.highway_env import HighwayEnv
 from highway_env.vehicle.kinematics import Vehicle
 
-from roguesim.envs.array_road import ArrayRoad, driver_row
+from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.config import (
     SLOT_LENGTH,
     VEHICLE_CLASSES,
@@ -25,71 +24,31 @@ from roguesim.envs.config import (
     validate,
 )
 from roguesim.envs.conflict_warnings import as_records, conflict_warnings, no_warnings, road_bodies
-from roguesim.envs.drivers import HEAVY_MAX_SPEED, is_heavy
+from roguesim.envs.crash_records import traffic_crash_records
+from roguesim.envs.drivers import HEAVY_MAX_SPEED, driver_row, is_heavy
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.fast_observation import FastKinematicObservation
 from roguesim.envs.lanes import fast_straight_road_network
-from roguesim.envs.online import OnlinePredictor, configured_predictor, default_prediction_config
+from roguesim.envs.online import OnlinePredictor
 from roguesim.envs.overlay import render_rgb_array
-from roguesim.envs.traffic_arrays import F, I, RoadGeometry, gather
+from roguesim.envs.placement import (
+    LIGHT_ONLY,
+    START_HEADWAY,
+    START_RIGHT_WEIGHT,
+    START_SLOT_SPARE,
+    apportion,
+    capped_start_speeds,
+    class_cdf,
+    spawn_spot,
+)
+from roguesim.envs.prediction_settings import default_prediction_config
+from roguesim.envs.predictor_setup import configured_predictor
+from roguesim.envs.traffic_arrays import F, I, RoadGeometry
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
 _DROPPED_KEYS = ("vehicles_count", "ego_spacing", "vehicles_density", "other_vehicles_type")
 # Nested dicts an override replaces as a whole rather than merging key by key.
 _REPLACED = frozenset({"rogue.behaviours"})
-# Room a recycled vehicle needs ahead of and behind it in its new lane, bumper to bumper [m].
-_SPAWN_CLEARANCE = 12.0
-# Rogue behaviours never drawn for a heavy vehicle (speed limiter; no truck sits on a bumper).
-_LIGHT_ONLY = frozenset({"speeding", "tailgating"})
-_SPAWN_RIGHT_BONUS = 15.0  # [m]
-# A recycled vehicle enters up to 40 m from the stretch's edge, leaving its follower a 1 s headway.
-_SPAWN_OFFSETS = np.arange(-40.0, 41.0, 5.0)  # [m]
-_SPAWN_HEADWAY = 1.0  # [s]
-_START_RIGHT_WEIGHT = 0.25  # each lane further right holds this much more of the traffic at reset
-_START_SLOT_SPARE = 1.25  # slots per lane at reset, as a multiple of the vehicles per lane
-# Least front-to-front time headway of a vehicle placed on the road (at reset or recycled) [s].
-_START_HEADWAY = 1.2
-
-
-def capped_start_speeds(x: np.ndarray, lane: np.ndarray, length: np.ndarray, speed: np.ndarray) -> np.ndarray:
-    """`speed` capped so every vehicle has a front-to-front time headway of at least _START_HEADWAY
-    to its leader in the same lane (by lane, then x; equal x keep their order)."""
-    order = np.lexsort((-x, lane))
-    lead, back = order[:-1], order[1:]
-    same = lane[lead] == lane[back]
-    lead, back = lead[same], back[same]
-    gap = x[lead] - x[back] - (length[lead] + length[back]) / 2
-    out = speed.copy()
-    out[back] = np.minimum(speed[back], np.maximum(gap + length[lead], 0.0) / _START_HEADWAY)
-    return out
-
-
-@functools.lru_cache(maxsize=32)
-def _class_cdf(mix: tuple[tuple[str, float], ...], heavy: bool) -> tuple[list[str], np.ndarray]:
-    """The classes a vehicle can be drawn from (heavy ones too, or not) and their cumulative shares,
-    as Generator.choice normalises them."""
-    names = [n for n, w in mix if w > 0 and (heavy or not is_heavy(VEHICLE_CLASSES[n]))]
-    p = np.array([w for n, w in mix if n in names], dtype=float)
-    p = p / p.sum() if names else p
-    cdf = p.cumsum()
-    if names:
-        cdf /= cdf[-1]
-    cdf.setflags(write=False)
-    return names, cdf
-
-
-def apportion(weights: Mapping[str, float], total: int) -> list[str]:
-    """Split `total` items over names in proportion to `weights` (largest remainders, name order on ties)."""
-    names = [n for n in weights if weights[n] > 0]
-    if not names or total == 0:
-        return []
-    s = sum(weights[n] for n in names)
-    exact = [total * weights[n] / s for n in names]
-    counts = [int(math.floor(e)) for e in exact]
-    order = sorted(range(len(names)), key=lambda i: (-(exact[i] - counts[i]), i))
-    for i in order[: total - sum(counts)]:
-        counts[i] += 1
-    return [n for n, c in zip(names, counts) for _ in range(c)]
 
 
 def _apply_class(vehicle: Vehicle, vclass: VehicleClass) -> None:
@@ -137,7 +96,7 @@ class RogueHighwayEnv(HighwayEnv):
         for key in _DROPPED_KEYS:
             config.pop(key, None)
         config.update(scenario_defaults())
-        config["prediction"] = default_prediction_config()  # read by envs/online.py
+        config["prediction"] = default_prediction_config()  # read by envs/prediction_settings.py
         return config
 
     def configure(self, config: dict | None) -> None:
@@ -217,14 +176,14 @@ class RogueHighwayEnv(HighwayEnv):
         # slots used are drawn with weights growing to the right, so right lanes hold more vehicles
         # (as MOBIL's bias settles).
         need, room = math.ceil((n_other + 1) / lanes), int(length // SLOT_LENGTH)
-        per_lane = max(need, min(math.ceil(_START_SLOT_SPARE * need), room))
+        per_lane = max(need, min(math.ceil(START_SLOT_SPARE * need), room))
         if per_lane % 2 == 0:  # odd: the ego's middle slot is the centre of the stretch
             per_lane += 1 if per_lane < room else (-1 if per_lane > need else 0)
         spacing = length / per_lane
         slots_xy = [(k, x_start + (i + 0.5) * spacing) for k in range(lanes) for i in range(per_lane)]
         ego_slot = ego_lane * per_lane + per_lane // 2
         others = np.array([i for i in range(len(slots_xy)) if i != ego_slot])
-        weights = np.array([1.0 + _START_RIGHT_WEIGHT * slots_xy[i][0] for i in others])
+        weights = np.array([1.0 + START_RIGHT_WEIGHT * slots_xy[i][0] for i in others])
         slots = sorted(rng.choice(others, size=n_other, replace=False, p=weights / weights.sum()).tolist())
         kinds = ["normal"] * cfg["normal_vehicles_count"] + apportion(
             cfg["rogue"]["behaviours"], cfg["rogue_vehicles_count"]
@@ -241,7 +200,7 @@ class RogueHighwayEnv(HighwayEnv):
             # Jitter keeps neighbouring centres at least 1.5 slots apart.
             jitter = (spacing - SLOT_LENGTH) / 4
             x = x + rng.uniform(-jitter, jitter) if jitter > 0 else x
-            placed.append([x, lane_id, kind, self._draw_class(heavy=kind not in _LIGHT_ONLY)])
+            placed.append([x, lane_id, kind, self._draw_class(heavy=kind not in LIGHT_ONLY)])
         placed.sort(key=lambda p: p[0])
         self._keep_heavy_right(placed)
         for x, lane_id, kind, vclass in placed:
@@ -261,14 +220,14 @@ class RogueHighwayEnv(HighwayEnv):
             swap = [
                 other
                 for other in placed
-                if other[1] != 0 and other[2] not in _LIGHT_ONLY and not is_heavy(VEHICLE_CLASSES[other[3]])
+                if other[1] != 0 and other[2] not in LIGHT_ONLY and not is_heavy(VEHICLE_CLASSES[other[3]])
             ]
             if swap:
                 other = min(swap, key=lambda o: abs(o[0] - entry[0]))
                 entry[3], other[3] = other[3], entry[3]
 
     def _cap_start_speeds(self) -> None:
-        """Slow every vehicle down to a front-to-front time headway of at least _START_HEADWAY to its
+        """Slow every vehicle down to a front-to-front time headway of at least START_HEADWAY to its
         leader in the same lane (capped_start_speeds)."""
         t = self.road.traffic
         rows = t.alive_rows()
@@ -282,7 +241,7 @@ class RogueHighwayEnv(HighwayEnv):
             self.road.sync_ego()
 
     def _draw_class(self, heavy: bool = True) -> str:
-        names, cdf = _class_cdf(tuple(self.config["vehicle_mix"].items()), heavy)
+        names, cdf = class_cdf(tuple(self.config["vehicle_mix"].items()), heavy)
         if not names:  # a mix of heavy classes only: a speeder becomes a car
             return "car"
         # Generator.choice(p=...) exactly (one uniform, searched in the normalised cumulative sum),
@@ -383,46 +342,9 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _record_collisions(self) -> None:
         """Append a record for every vehicle whose crashed flag went up during the last tick."""
-        t = self.road.traffic
-        if not t.i[:, I.CRASHED].any():
-            return
-        rows = t.alive_rows()
-        classes, behaviours = t.labels(rows)
-        self._add_crash_records(
-            t.i[rows, I.VID],
-            classes,
-            behaviours,
-            [b not in ("normal", "ego") for b in behaviours],
-            gather(t.f, rows, (F.X, F.Y)),
-            t.f[rows, F.SPEED],
-            t.i[rows, I.CRASHED] == 1,
-        )
-
-    def _add_crash_records(
-        self, ids, classes: list, behaviours: list, rogue: list, xy: np.ndarray, speed: np.ndarray, crashed
-    ) -> None:
-        """Records of the newly crashed among these vehicles (road order), each with the nearest other
-        crashed vehicle."""
-        wrecks = np.flatnonzero(crashed)
-        new = [int(k) for k in wrecks if int(ids[k]) not in self._crash_times]
-        time = self.steps * self.sim_dt
-        for k in new:
-            d = np.hypot(*(xy[wrecks] - xy[k]).T)
-            d[wrecks == k] = np.inf
-            record = {
-                "time": time,
-                "vehicle_id": int(ids[k]),
-                "vehicle_class": classes[k],
-                "behaviour": behaviours[k],
-                "is_rogue": bool(rogue[k]),
-                "x": float(xy[k, 0]),
-                "y": float(xy[k, 1]),
-                "speed": float(speed[k]),
-                "other_id": int(ids[wrecks[np.argmin(d)]]) if wrecks.size > 1 else -1,
-            }
-            self._crash_times[record["vehicle_id"]] = time
-            self.collisions.append(record)
-            self._step_collisions.append(record)
+        records = traffic_crash_records(self.road.traffic, self._crash_times, self.steps * self.sim_dt)
+        self.collisions += records
+        self._step_collisions += records
 
     def _recycle(self) -> None:
         """Every 0.25 s: replace vehicles beyond the traffic stretch, and wrecks due for clearing, by
@@ -474,45 +396,13 @@ class RogueHighwayEnv(HighwayEnv):
         there is no room there now."""
         half = self.config["traffic_length"] / 2
         edge = ego_x + (half if old_x < ego_x else -half)
-        spot = self._spawn_spot(table, edge, length, is_heavy(VEHICLE_CLASSES[vclass]))
+        spot = spawn_spot(table, edge, length, is_heavy(VEHICLE_CLASSES[vclass]), self.config["lanes_count"])
         if spot is None:
             return None
         lane_id, speed, room_ahead, x = spot
         target = self._draw_target_speed(vclass)
         speed = target if speed is None else min(speed, target)
-        return lane_id, x, min(speed, room_ahead / _START_HEADWAY), target  # front-to-front room
-
-    def _spawn_spot(
-        self, table: np.ndarray, x: float, length: float, heavy: bool
-    ) -> tuple[int, float | None, float, float] | None:
-        """Where to enter near `x`: the lane (never the leftmost for a heavy vehicle) and position
-        within 40 m of `x` with most room (counting vehicles heading into the lane; right
-        lanes preferred), with the speed of its nearest moving vehicle within 100 m and the
-        front-to-front room ahead. None when no place has `_SPAWN_CLEARANCE` of room and leaves its
-        follower a _SPAWN_HEADWAY."""
-        best = None
-        lanes = self.config["lanes_count"]
-        for lane_id in range(1 if heavy and lanes > 1 else 0, lanes):
-            in_lane = (table[:, 1] == lane_id) | (table[:, 2] == lane_id)
-            for cx in x + _SPAWN_OFFSETS:
-                d = table[:, 0] - cx
-                room_all = np.abs(d) - (table[:, 3] + length) / 2
-                room = float(room_all[in_lane].min()) if in_lane.any() else math.inf
-                # Keep right: each lane further right counts as _SPAWN_RIGHT_BONUS more room.
-                score = room + _SPAWN_RIGHT_BONUS * lane_id - abs(cx - x)
-                if room < _SPAWN_CLEARANCE or (best is not None and score <= best[0]):
-                    continue
-                behind = in_lane & (d < 0)
-                if behind.any():
-                    k = np.flatnonzero(behind)[np.argmax(d[behind])]
-                    if room_all[k] + length < _SPAWN_HEADWAY * table[k, 4]:
-                        continue
-                ahead = in_lane & (d >= 0)
-                room_ahead = float((room_all + table[:, 3])[ahead].min()) if ahead.any() else math.inf
-                moving = in_lane & (table[:, 5] == 0) & (np.abs(d) < 100.0)
-                near = float(table[moving, 4][np.argmin(np.abs(d[moving]))]) if moving.any() else None
-                best = (score, lane_id, near, room_ahead, cx)
-        return None if best is None else best[1:]
+        return lane_id, x, min(speed, room_ahead / START_HEADWAY), target  # front-to-front room
 
     # ----- gym API -----------------------------------------------------------------------------------
 

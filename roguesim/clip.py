@@ -383,7 +383,8 @@ def render_recorded(
     None: the whole episode from `start`.
     """
     from roguesim.dataset import list_episodes, read_episode
-    from roguesim.envs.online import OnlinePredictor, load_prediction_weights
+    from roguesim.envs.online import OnlinePredictor
+    from roguesim.envs.prediction_settings import load_prediction_weights
 
     start = _check_seconds("render_recorded.start", start, positive=False)
     if seconds is not None:

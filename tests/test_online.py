@@ -10,9 +10,11 @@ import pytest
 from roguesim import envs
 from roguesim.envs import online
 from roguesim.envs.errors import ConfigError
-from roguesim.envs.online import OnlinePredictor, prediction_settings, rollout_positions
+from roguesim.envs.online import OnlinePredictor
+from roguesim.envs.prediction_settings import prediction_settings
 from roguesim.envs.traffic_arrays import F, I
 from roguesim.predictor import MNNParams, load_weights, mnn_forecast, mnn_step, save_weights
+from roguesim.predictor.kernels import rollout_positions
 
 NGSIM_CSV = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
 
@@ -385,7 +387,7 @@ def test_horizon_network_first_lookahead_equals_the_offline_forecast(
 
 def test_road_kinematics_equal_the_traffic_snapshot() -> None:
     """The context's inputs gathered live are the snapshot's fields (one definition of each)."""
-    from roguesim.envs.online import road_kinematics
+    from roguesim.envs.road_kinematics import road_kinematics
     from roguesim.envs.snapshot import traffic_snapshot
 
     env = envs.RogueHighwayEnv(config={"ego_autopilot": True, "prediction": False})

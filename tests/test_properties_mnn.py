@@ -8,8 +8,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from roguesim.envs.online import OnlinePredictor, rollout_positions
+from roguesim.envs.online import OnlinePredictor
 from roguesim.predictor import MNNParams, PredictorError, Track, mnn_forecast, mnn_rollout, mnn_step
+from roguesim.predictor.kernels import rollout_positions
 from roguesim.predictor.learning import reference_update, train_numba, train_reference
 from roguesim.predictor.train import TrainSettings, train_mnn
 

@@ -329,7 +329,8 @@ def test_recorded_look_aheads_equal_the_live_ones(recorded):
     """simulate, record, predict, draw: the online predictor fed the recorded rogue positions
     predicts exactly what it predicts inside the live env for the same traffic."""
     from roguesim import dataset
-    from roguesim.envs.online import OnlinePredictor, load_prediction_weights
+    from roguesim.envs.online import OnlinePredictor
+    from roguesim.envs.prediction_settings import load_prediction_weights
     from roguesim.episode import make_env, run_steps
     from roguesim.frames import recorded_frames
     from roguesim.generate import GenerateSettings
@@ -355,7 +356,8 @@ def test_recorded_look_aheads_equal_the_live_ones(recorded):
 
 def test_render_a_recorded_episode_from_the_command_line(recorded, tmp_path):
     from roguesim import dataset
-    from roguesim.envs.online import OnlinePredictor, load_prediction_weights
+    from roguesim.envs.online import OnlinePredictor
+    from roguesim.envs.prediction_settings import load_prediction_weights
     from roguesim.frames import recorded_frames
 
     info = dataset.list_episodes(recorded)[1]

@@ -4,8 +4,7 @@ The same tick as the compiled kernels of `envs.traffic_kernels` (same signatures
 effects, same semantics as that module's docstring), written a second, independent way: every step
 is computed for all rows at once with NumPy arrays, neighbours from an all-pairs comparison instead
 of sorted lanes and binary search, collision candidates from an all-pairs circle test instead of the
-sweep. It is slow and only meant for tests: `tests/test_traffic_reference.py` holds the kernels equal
-to it (float tables to rounding, int tables and cut-in events exactly) on states of the scenario.
+sweep. It is slow, a test oracle: tests/test_traffic_reference.py holds the kernels equal to it.
 
 Decisions are Jacobi, as in the kernels: every row decides on the start-of-tick state. The only
 writes a row's decision reads back are its own (the policy's F.TIMER and I.CUTTING before its

@@ -293,8 +293,8 @@ def _place_rows(env, follower: str, standing: str, speed: float) -> Callable[[],
     arrives; a reader of (centre distance, bumper gap, follower speed, any crash)."""
     import math
 
-    from roguesim.envs.array_road import driver_row
     from roguesim.envs.config import VEHICLE_CLASSES
+    from roguesim.envs.drivers import driver_row
     from roguesim.envs.traffic_arrays import F, I
 
     road = env.road

@@ -1,0 +1,99 @@
+"""Where vehicles enter the road: the class mix and behaviours drawn at reset, their start speeds, and
+the entry spot of a vehicle recycled to the other end of the traffic stretch."""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from roguesim.envs.config import VEHICLE_CLASSES
+from roguesim.envs.drivers import is_heavy
+
+# Room a recycled vehicle needs ahead of and behind it in its new lane, bumper to bumper [m].
+_SPAWN_CLEARANCE = 12.0
+# Rogue behaviours never drawn for a heavy vehicle (speed limiter; no truck sits on a bumper).
+LIGHT_ONLY = frozenset({"speeding", "tailgating"})
+_SPAWN_RIGHT_BONUS = 15.0  # [m]
+# A recycled vehicle enters up to 40 m from the stretch's edge, leaving its follower a 1 s headway.
+_SPAWN_OFFSETS = np.arange(-40.0, 41.0, 5.0)  # [m]
+_SPAWN_HEADWAY = 1.0  # [s]
+START_RIGHT_WEIGHT = 0.25  # each lane further right holds this much more of the traffic at reset
+START_SLOT_SPARE = 1.25  # slots per lane at reset, as a multiple of the vehicles per lane
+# Least front-to-front time headway of a vehicle placed on the road (at reset or recycled) [s].
+START_HEADWAY = 1.2
+
+
+def capped_start_speeds(x: np.ndarray, lane: np.ndarray, length: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """`speed` capped so every vehicle has a front-to-front time headway of at least START_HEADWAY
+    to its leader in the same lane (by lane, then x; equal x keep their order)."""
+    order = np.lexsort((-x, lane))
+    lead, back = order[:-1], order[1:]
+    same = lane[lead] == lane[back]
+    lead, back = lead[same], back[same]
+    gap = x[lead] - x[back] - (length[lead] + length[back]) / 2
+    out = speed.copy()
+    out[back] = np.minimum(speed[back], np.maximum(gap + length[lead], 0.0) / START_HEADWAY)
+    return out
+
+
+@functools.lru_cache(maxsize=32)
+def class_cdf(mix: tuple[tuple[str, float], ...], heavy: bool) -> tuple[list[str], np.ndarray]:
+    """The classes a vehicle can be drawn from (heavy ones too, or not) and their cumulative shares,
+    as Generator.choice normalises them."""
+    names = [n for n, w in mix if w > 0 and (heavy or not is_heavy(VEHICLE_CLASSES[n]))]
+    p = np.array([w for n, w in mix if n in names], dtype=float)
+    p = p / p.sum() if names else p
+    cdf = p.cumsum()
+    if names:
+        cdf /= cdf[-1]
+    cdf.setflags(write=False)
+    return names, cdf
+
+
+def apportion(weights: Mapping[str, float], total: int) -> list[str]:
+    """Split `total` items over names in proportion to `weights` (largest remainders, name order on ties)."""
+    names = [n for n in weights if weights[n] > 0]
+    if not names or total == 0:
+        return []
+    s = sum(weights[n] for n in names)
+    exact = [total * weights[n] / s for n in names]
+    counts = [int(math.floor(e)) for e in exact]
+    order = sorted(range(len(names)), key=lambda i: (-(exact[i] - counts[i]), i))
+    for i in order[: total - sum(counts)]:
+        counts[i] += 1
+    return [n for n, c in zip(names, counts) for _ in range(c)]
+
+
+def spawn_spot(
+    table: np.ndarray, x: float, length: float, heavy: bool, lanes: int
+) -> tuple[int, float | None, float, float] | None:
+    """Where to enter near `x` (`table`: ArrayRoad.rows_table): the lane (never the leftmost for a
+    heavy vehicle) and position within 40 m of `x` with most room (counting vehicles heading into
+    the lane; right lanes preferred), with the speed of its nearest moving vehicle within 100 m and the
+    front-to-front room ahead. None when no place has `_SPAWN_CLEARANCE` of room and leaves its
+    follower a _SPAWN_HEADWAY."""
+    best = None
+    for lane_id in range(1 if heavy and lanes > 1 else 0, lanes):
+        in_lane = (table[:, 1] == lane_id) | (table[:, 2] == lane_id)
+        for cx in x + _SPAWN_OFFSETS:
+            d = table[:, 0] - cx
+            room_all = np.abs(d) - (table[:, 3] + length) / 2
+            room = float(room_all[in_lane].min()) if in_lane.any() else math.inf
+            # Keep right: each lane further right counts as _SPAWN_RIGHT_BONUS more room.
+            score = room + _SPAWN_RIGHT_BONUS * lane_id - abs(cx - x)
+            if room < _SPAWN_CLEARANCE or (best is not None and score <= best[0]):
+                continue
+            behind = in_lane & (d < 0)
+            if behind.any():
+                k = np.flatnonzero(behind)[np.argmax(d[behind])]
+                if room_all[k] + length < _SPAWN_HEADWAY * table[k, 4]:
+                    continue
+            ahead = in_lane & (d >= 0)
+            room_ahead = float((room_all + table[:, 3])[ahead].min()) if ahead.any() else math.inf
+            moving = in_lane & (table[:, 5] == 0) & (np.abs(d) < 100.0)
+            near = float(table[moving, 4][np.argmin(np.abs(d[moving]))]) if moving.any() else None
+            best = (score, lane_id, near, room_ahead, cx)
+    return None if best is None else best[1:]
