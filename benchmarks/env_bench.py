@@ -24,6 +24,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from roguesim import envs
 
@@ -48,12 +49,12 @@ def scenario(n_vehicles: int, prediction: bool = False) -> dict:
 STOCK = "stock highway-env (highway-v0)"
 
 
-def _make(config: dict | str):
-    """rogue-highway-v0 with `config`, or (STOCK) highway-v0 with 100 IDMVehicles + ego at 20 Hz."""
-    if config != STOCK:
-        return envs.RogueHighwayEnv(config=config), config["normal_vehicles_count"] + config[
-            "rogue_vehicles_count"
-        ] + 1
+def _make(config: dict | str) -> tuple[Any, int]:
+    """(env, vehicles + ego): rogue-highway-v0 with `config`, or (STOCK) highway-v0 with 100
+    IDMVehicles + ego at 20 Hz."""
+    if isinstance(config, dict):
+        n = config["normal_vehicles_count"] + config["rogue_vehicles_count"] + 1
+        return envs.RogueHighwayEnv(config=config), n
     import gymnasium as gym
 
     stock = {"vehicles_count": 100, "lanes_count": 4, "simulation_frequency": 20, "policy_frequency": 20}

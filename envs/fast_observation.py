@@ -40,7 +40,8 @@ class FastKinematicObservation(KinematicObservation):
             # The array engine: the state of every row at once, no vehicle objects.
             rows = road.traffic.alive_rows()
             state = gather(road.traffic.f, rows, (F.X, F.Y, F.HEADING, F.SPEED))
-            positions, me = state[:, :2], 0  # row 0, the observer, comes first
+            positions = state[:, :2]
+            me: int | None = 0  # row 0, the observer, comes first
         else:
             vehicles = road.vehicles
             state = None
@@ -68,7 +69,7 @@ class FastKinematicObservation(KinematicObservation):
         if state is None:
             table = self._table([observer] + [vehicles[k] for k in chosen])
         else:
-            table = self._state_table(state[np.concatenate(([me], chosen))])
+            table = self._state_table(state[np.concatenate(([0], chosen))])  # the observer is row 0
         if len(chosen) and not self.absolute:
             table[1:, :4] -= table[0, :4]
         columns = {
@@ -108,7 +109,8 @@ class FastKinematicObservation(KinematicObservation):
 
     def _normalize(self, columns: dict) -> None:
         """KinematicObservation.normalize_obs on arrays (lmap, then clip to [-1, 1])."""
-        if not self.features_range:
+        # features_range is set by KinematicObservation.__init__ (untyped there).
+        if not self.features_range:  # type: ignore[has-type]
             side_lanes = self.env.road.network.all_side_lanes(self.observer_vehicle.lane_index)
             self.features_range = {
                 "x": [-5.0 * Vehicle.MAX_SPEED, 5.0 * Vehicle.MAX_SPEED],

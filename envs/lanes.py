@@ -44,7 +44,11 @@ class FastStraightLane(StraightLane):
         return super().local_coordinates(position)
 
     def on_lane(
-        self, position: np.ndarray, longitudinal: float = None, lateral: float = None, margin: float = 0
+        self,
+        position: np.ndarray,
+        longitudinal: float | None = None,
+        lateral: float | None = None,
+        margin: float = 0,
     ) -> bool:
         if longitudinal is None or lateral is None:
             longitudinal, lateral = self.local_coordinates(position)

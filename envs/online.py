@@ -71,6 +71,15 @@ _NEVER = np.iinfo(np.int64).min
 class OnlinePredictor:
     """Batched MNN memory states of every tracked rogue vehicle, stepped once per observation."""
 
+    # Per-slot arrays (grown by _allocate): memory state per phase, positions, observations seen,
+    # vehicle id, and the ring of parked predictions with the step each was issued at.
+    _state: np.ndarray
+    _pos_hist: np.ndarray
+    _age: np.ndarray
+    _slot_id: np.ndarray
+    _issued: np.ndarray
+    _pending: np.ndarray
+
     def __init__(
         self,
         params: MNNParams,
@@ -186,9 +195,9 @@ class OnlinePredictor:
     def update(self, env: Any) -> Predictions:
         """Observe the rogue vehicles of `env` (wrapped or not) and refresh their look-ahead."""
         base = env.unwrapped
+        rows, idx = kinematics_rows(base)  # every vehicle on the road, read from the tables
         if self._context_inputs:
             # The traffic context of every rogue, from the kinematics of every vehicle on the road.
-            rows, idx = kinematics_rows(base)
             ids, pos, vx, lane = (
                 rows[:, 4].astype(np.int64),
                 rows[:, :2],
@@ -197,10 +206,7 @@ class OnlinePredictor:
             )
             context = frame_context(pos[:, 0], lane, vx, idx, self._context_inputs, backend=self.backend)
             return self.observe(ids[idx], pos[idx], float(base.time), context)
-        rogues = [v for v in base.road.vehicles if getattr(v, "is_rogue", False)]
-        ids = np.fromiter((v.vehicle_id for v in rogues), dtype=np.int64, count=len(rogues))
-        pos = np.array([v.position for v in rogues], dtype=np.float64).reshape(len(rogues), 2)
-        return self.observe(ids, pos, float(base.time))
+        return self.observe(rows[idx, 4].astype(np.int64), rows[idx, :2], float(base.time))
 
     def observe(
         self, ids: np.ndarray, positions: np.ndarray, time: float, context: np.ndarray | None = None

@@ -182,17 +182,17 @@ def draw_edge_arrows(
     """A chevron at the frame's left or right edge where a drawn look-ahead runs out of the frame,
     so a cut line is never taken for a short one."""
     w, h = pixels.shape[0], pixels.shape[1]
-    lines = [line for _, line in lines if len(line)]
-    if not lines:
+    drawn = [line for _, line in lines if len(line)]
+    if not drawn:
         return
     # Most lines end inside the frame: test all their last points at once, look closer at the rest.
-    ends = (np.array([line[-1] for line in lines]) - origin) * scaling
+    ends = (np.array([line[-1] for line in drawn]) - origin) * scaling
     out = (ends[:, 0] < 0) | (ends[:, 0] >= w) | (ends[:, 1] < 0) | (ends[:, 1] >= h)
     size = max(5, int(1.2 * scaling))
     arm = np.arange(size + 1)
     tips = []
     for j in np.flatnonzero(out).tolist():
-        px = (np.asarray(lines[j]) - origin) * scaling
+        px = (np.asarray(drawn[j]) - origin) * scaling
         inside = (px[:, 0] >= 0) & (px[:, 0] < w) & (px[:, 1] >= 0) & (px[:, 1] < h)
         if not inside.any():
             continue

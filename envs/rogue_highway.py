@@ -158,7 +158,7 @@ class RogueHighwayEnv(HighwayEnv):
             # ("Unknown observation type") or TypeError (unexpected keyword): name the key.
             key = "action" if "action" in str(exc).lower() else "observation"
             raise ConfigError(f"config key {key!r} = {self.config[key]!r}: {exc}") from None
-        if type(self.observation_type) is KinematicObservation:
+        if type(self.observation_type) is KinematicObservation:  # type: ignore[has-type]
             self.observation_type = FastKinematicObservation(self, **self.config["observation"])
 
     def _create_vehicles(self) -> None:
@@ -194,7 +194,7 @@ class RogueHighwayEnv(HighwayEnv):
         self.controlled_vehicles = [self._make_ego(lane_id, x)]
         self.road.vehicles = list(self.controlled_vehicles)
         self._setup_ego_row(lane_id, x)
-        placed = []
+        placed: list[list[Any]] = []  # x, lane, behaviour, class
         for slot, kind in zip(slots, kinds):
             lane_id, x = slots_xy[slot]
             # Jitter keeps neighbouring centres at least 1.5 slots apart.
@@ -470,7 +470,7 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _traffic_info(self) -> dict:
         """The scenario's own info keys."""
-        info = {"time": float(self.time)}
+        info: dict[str, Any] = {"time": float(self.time)}
         info["collisions"] = list(self._step_collisions)
         info["crashes"] = len(self.collisions)
         info["rogue_crashes"] = sum(1 for r in self.collisions if r["is_rogue"])
@@ -486,7 +486,8 @@ class RogueHighwayEnv(HighwayEnv):
     def update_metadata(self, video_real_time_ratio: int = 2) -> None:
         """render() is called once per step, so frames come at the policy frequency (no 2x speed-up)."""
         fps = self.config["simulation_frequency" if self._record_video_wrapper else "policy_frequency"]
-        self.metadata = {**type(self).metadata, "render_fps": fps}
+        # AbstractEnv.metadata is a class attribute highway-env leaves untyped.
+        self.metadata = {**type(self).metadata, "render_fps": fps}  # type: ignore[misc, has-type]
 
     def _is_terminated(self) -> bool:
         return bool(

@@ -89,18 +89,19 @@ class RoguePredictionObservation(gym.ObservationWrapper, gym.utils.RecordConstru
         for name, value in (("num_vehicles", num_vehicles), ("num_points", num_points)):
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ConfigError(f"wrapper argument {name} = {value!r}: expected an integer >= 1")
-        for name, value in (("interval", interval), ("max_distance", max_distance)):
+        for name, number in (("interval", interval), ("max_distance", max_distance)):
             if (
-                isinstance(value, bool)
-                or not isinstance(value, (int, float))
-                or not value > 0
-                or not np.isfinite(value)
+                isinstance(number, bool)
+                or not isinstance(number, (int, float))
+                or not number > 0
+                or not np.isfinite(number)
             ):
-                raise ConfigError(f"wrapper argument {name} = {value!r}: expected a positive number")
+                raise ConfigError(f"wrapper argument {name} = {number!r}: expected a positive number")
         for name, value in (("flatten", flatten), ("conflicts", conflicts)):
             if not isinstance(value, bool):
                 raise ConfigError(f"wrapper argument {name} = {value!r}: expected true or false")
-        if conflicts and env.unwrapped.config.get("conflict_margin") is None:
+        scenario: Any = env.unwrapped  # a RogueHighwayEnv (gymnasium types it as a plain Env)
+        if conflicts and scenario.config.get("conflict_margin") is None:
             raise ConfigError(
                 "wrapper argument conflicts = True: the env raises no conflict warnings "
                 "(config key 'conflict_margin' is None)"
@@ -171,7 +172,7 @@ class RoguePredictionObservation(gym.ObservationWrapper, gym.utils.RecordConstru
 
     def observation(self, observation: Any) -> Any:
         """The wrapped observation plus the K nearest rogue look-aheads in the ego frame, and their mask."""
-        base = self.env.unwrapped
+        base: Any = self.env.unwrapped
         current = self._predictor().current
         K, T = self.num_vehicles, self.num_points
         trajectories = np.zeros((K, T, 2), dtype=np.float32)
@@ -195,10 +196,10 @@ class RoguePredictionObservation(gym.ObservationWrapper, gym.utils.RecordConstru
 
     def _ego_urgency(self, ids: np.ndarray, horizon: float) -> np.ndarray:
         """Per id: 1 - (time to its predicted conflict with the ego) / horizon, 0 without one."""
-        base = self.env.unwrapped
+        base: Any = self.env.unwrapped
         warnings = base.conflicts
         with_ego = np.asarray(warnings["other_ids"]) == base.vehicle.vehicle_id
-        soonest = {}
+        soonest: dict[int, float] = {}
         for rogue, ttc in zip(
             warnings["rogue_ids"][with_ego].tolist(), warnings["time_to_conflict"][with_ego].tolist()
         ):

@@ -14,6 +14,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -42,7 +43,7 @@ METRICS: tuple[tuple[str, tuple[str, ...], float, bool], ...] = (
 
 def metric(report: dict, path: tuple[str, ...]) -> float:
     """The value at `path` in a realism report."""
-    value = report
+    value: Any = report
     for key in path:
         value = value[key]
     return float(value)

@@ -15,19 +15,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from roguesim.envs.drivers import ABORT_DURATION, EMERGENCY_GAP
 from roguesim.envs.traffic_arrays import K_CUTIN, N_EVENT, E, F, I
-from roguesim.envs.traffic_kernels import (
-    ABORT_DURATION,
-    EMERGENCY_GAP,
-    KP_HEADING,
-    KP_LATERAL,
-    LANE_MARGIN,
-    MAX_STEERING,
-)
+from roguesim.envs.traffic_kernels import KP_HEADING, KP_LATERAL, LANE_MARGIN, MAX_STEERING
 
-# Division by zero, inf - inf and huge powers happen in the lanes of an array that np.where then
-# discards (a missing leader, a free road); the kernels never compute those branches at all.
-_QUIET = {"divide": "ignore", "invalid": "ignore", "over": "ignore"}
+
+def _quiet() -> np.errstate:
+    """Division by zero, inf - inf and huge powers happen in the lanes of an array that np.where
+    then discards (a missing leader, a free road); the kernels never compute those branches."""
+    return np.errstate(divide="ignore", invalid="ignore", over="ignore")
+
 
 # Per lane and row: the leader and follower rows (-1: none), each of shape (lanes, rows).
 Neighbours = tuple[np.ndarray, np.ndarray]
@@ -38,7 +35,7 @@ Neighbours = tuple[np.ndarray, np.ndarray]
 
 def _iidm(v: np.ndarray, v0: np.ndarray, z: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """envs.drivers.iidm (delta = 4) elementwise."""
-    with np.errstate(**_QUIET):
+    with _quiet():
         r = v / v0
         free = a * (1.0 - r * r * r * r)
         # The power is only taken where the kernel takes it (0 < z < 1, free > 0); elsewhere a dummy 1.
@@ -60,7 +57,7 @@ def _gap_ratio(
     """s*/s with the parameters of rows `p` (F.LATE_B > 0: the tailgater's late, kinematic approach)."""
     dv = v - v_front
     late = f[p, F.LATE_B]
-    with np.errstate(**_QUIET):
+    with _quiet():
         tailgating = v * f[p, F.T] + np.where(dv > 0.0, dv * dv / (2.0 * late), 0.0)
         plain = v * f[p, F.T] + v * dv / (2.0 * np.sqrt(f[p, F.A] * f[p, F.B]))
     dynamic = np.where(late > 0.0, tailgating, plain)
@@ -154,7 +151,7 @@ def _mobil_margin(f: np.ndarray, i: np.ndarray, nb: Neighbours, r: np.ndarray, k
     p = f[r, F.POLITE]
     gain = _idm(f, r, r, new_front) - _idm(f, r, r, old_front)
     # Added in the kernel's order; adding 0.0 where a follower is missing leaves the sum as it is.
-    with np.errstate(**_QUIET):
+    with _quiet():
         new_term = p * (_follower_acc(f, i, r, nr, r) - _follower_acc(f, i, r, nr, new_front))
         old_term = p * (_follower_acc(f, i, r, orr, old_front) - _follower_acc(f, i, r, orr, r))
     gain = gain + np.where(new_rear >= 0, new_term, 0.0)
@@ -262,7 +259,7 @@ def _cut_in(
         ok &= ~(gap_rear < np.maximum(f[r, F.CUT_CLEAR], f[r, F.CUT_TGAP] * v_rear))
         closing = v_rear - speed
         brake = np.where(rear >= 0, f[re, F.BRAKE_MAX], 6.0)
-        with np.errstate(**_QUIET):
+        with _quiet():
             stop = closing * closing / (2 * (gap_rear - 1.0))
             urgency = np.where(closing > 0, gap_rear / closing, gap_rear / np.maximum(v_rear, 1.0) + 10.0)
         # The follower could not stop in time (or is within a metre already).
@@ -291,7 +288,7 @@ def _cut_in(
 
 def _min_jerk(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """envs.drivers.min_jerk elementwise: the 0-to-1 ramp over u in [0, 1] and its derivative."""
-    with np.errstate(**_QUIET):  # u is inf before a vehicle's first move
+    with _quiet():  # u is inf before a vehicle's first move
         u2 = u * u
         ramp = np.where(u >= 1.0, 1.0, np.where(u <= 0.0, 0.0, u2 * u * (10.0 - 15.0 * u + 6.0 * u2)))
         slope = np.where((u >= 1.0) | (u <= 0.0), 0.0, 30.0 * u2 * (1.0 - 2.0 * u + u2))
