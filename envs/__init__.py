@@ -12,6 +12,7 @@ from roguesim.envs.online import OnlinePredictor
 from roguesim.envs.predictions import Predictions
 from roguesim.envs.rogue_highway import RogueHighwayEnv
 from roguesim.envs.snapshot import TrafficSnapshot, traffic_snapshot
+from roguesim.envs.vehicle_view import VehicleGone, VehicleView
 from roguesim.envs.wrappers import PREDICTIONS_ENV_ID, RoguePredictionObservation, to_ego_frame
 
 ENV_ID = "rogue-highway-v0"
@@ -39,6 +40,8 @@ __all__ = [
     "TrafficSnapshot",
     "VEHICLE_CLASSES",
     "VehicleClass",
+    "VehicleGone",
+    "VehicleView",
     "to_ego_frame",
     "traffic_snapshot",
 ]

@@ -7,7 +7,6 @@ from highway_env.envs.common.observation import KinematicObservation
 from highway_env.road.lane import AbstractLane
 from highway_env.vehicle.kinematics import Vehicle
 
-from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.lanes import FastStraightLane
 from roguesim.envs.traffic_arrays import F, gather
 
@@ -36,8 +35,8 @@ class FastKinematicObservation(KinematicObservation):
             return super().observe()
         observer = self.observer_vehicle
         road = self.env.road
-        if isinstance(road, ArrayRoad) and road.objects_vehicles and observer is road.objects_vehicles[0]:
-            # The array engine: the state of every row at once, no vehicle objects.
+        if road.objects_vehicles and observer is road.objects_vehicles[0]:
+            # The ego observes: the state of every row at once, no vehicle objects.
             rows = road.traffic.alive_rows()
             state = gather(road.traffic.f, rows, (F.X, F.Y, F.HEADING, F.SPEED))
             positions = state[:, :2]
