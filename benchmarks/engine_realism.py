@@ -14,8 +14,9 @@ import argparse
 import math
 import time
 
-from roguesim.commands.stats import simulate, stopping_margins
 from roguesim.realism import report
+from roguesim.stopping_test import stopping_margins
+from roguesim.traffic_stats import simulate
 
 # (label, path into the report, allowance, relative?)
 METRICS: tuple[tuple[str, tuple, float, bool], ...] = (

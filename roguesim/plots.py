@@ -1,12 +1,17 @@
-"""Evaluation figures (matplotlib, Agg): RMSE against horizon, and sample windows."""
+"""Figures (matplotlib, Agg): an evaluation's RMSE against horizon and sample windows, and a realism
+report's speeds over time and headways."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from roguesim.errors import RoguesimError
+
+if TYPE_CHECKING:
+    from roguesim.realism import Trajectories
 
 # A stable colour per predictor so figures compare across runs.
 # The MNN green and the truth red, as in the videos.
@@ -100,3 +105,34 @@ def plot_evaluation(evaluation, path: str | Path, samples: int = 6, seed: int = 
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def plot_report(rep: dict, traj: Trajectories, path: str | Path) -> None:
+    """Speeds over time and the headway histogram of normal cars above 15 m/s, as a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from roguesim.realism import CAR_CLASSES, leaders
+
+    out = check_plot_path(path)
+    lead = leaders(traj)
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 3.6), layout="constrained")
+    t = [w["start"] for w in rep["speed_over_time"]]
+    a.plot(t, [w["mean_speed"] for w in rep["speed_over_time"]], marker="o", label="mean speed [m/s]")
+    a.plot(t, [100 * w["share_below_1ms"] for w in rep["speed_over_time"]], marker="s", label="% below 1 m/s")
+    a.set_xlabel("time [s]")
+    a.legend()
+    a.set_title("speeds over time")
+    sel = (
+        np.isin(traj.behaviour, ["normal", "ngsim"])
+        & np.isin(traj.vehicle_class, list(CAR_CLASSES))
+        & (traj.speed >= 15)
+        & np.isfinite(lead.headway)
+    )
+    b.hist(np.clip(lead.headway[sel], 0, 6), bins=60, range=(0, 6), density=True)
+    b.set_xlabel("time headway, normal cars above 15 m/s [s]")
+    b.set_title("headways")
+    fig.savefig(out, dpi=110)
+    plt.close(fig)

@@ -103,9 +103,9 @@ def test_an_ngsim_file_without_the_report_columns(tmp_path, capsys):
 def test_dataset_speed_limit_is_read_from_the_dataset_manifest(tmp_path) -> None:
     import json
 
-    from roguesim.commands.stats import _dataset_speed_limit
     from roguesim.generate import MANIFEST_NAME
+    from roguesim.traffic_stats import dataset_speed_limit
 
     (tmp_path / MANIFEST_NAME).write_text(json.dumps({"settings": {"env_config": {"speed_limit": 25.0}}}))
-    assert _dataset_speed_limit(tmp_path) == 25.0
-    assert _dataset_speed_limit(tmp_path / "elsewhere") == 30.0  # no manifest: the scenario default
+    assert dataset_speed_limit(tmp_path) == 25.0
+    assert dataset_speed_limit(tmp_path / "elsewhere") == 30.0  # no manifest: the scenario default

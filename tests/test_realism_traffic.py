@@ -10,10 +10,11 @@ import numpy as np
 import pytest
 
 from roguesim import envs
-from roguesim.commands.stats import simulate, stopping_margins
 from roguesim.envs.config import VEHICLE_CLASSES
 from roguesim.envs.drivers import HEAVY_MAX_SPEED, iidm, is_heavy
 from roguesim.realism import leaders, report
+from roguesim.stopping_test import stopping_margins
+from roguesim.traffic_stats import simulate
 
 
 def test_every_class_pair_stops_at_least_1_m_short_of_a_standing_vehicle():
