@@ -340,7 +340,7 @@ def test_resume_refuses_other_code_or_versions(small, tmp_path):
 def test_episodes_stream_to_disk_in_chunks_with_the_same_rows(tmp_path, monkeypatch, fmt):
     """A long episode is written chunk by chunk (bounded memory); the rows are those of the
     whole-episode table, and the in-memory encoding (Ray) gives the same bytes."""
-    import roguesim.generate as gen
+    import roguesim.generate_episode as gen
 
     settings = GenerateSettings(episodes=1, duration=2.0, rogues=3, normals=5, seed=11, fmt=fmt)
     whole, _ = gen.run_episode(settings, 0)
@@ -362,7 +362,7 @@ def test_episodes_stream_to_disk_in_chunks_with_the_same_rows(tmp_path, monkeypa
 def test_array_rows_and_snapshots_log_the_same_bytes(tmp_path, monkeypatch, engine):
     """The array engine's frames are logged as raw rows converted a chunk at a time; forcing the
     per-frame traffic snapshot instead gives the same files (and the object engine logs snapshots)."""
-    import roguesim.generate as gen
+    import roguesim.generate_episode as gen
 
     settings = GenerateSettings(
         episodes=2, duration=3.0, rogues=6, normals=20, seed=3, env_config={"engine": engine}
