@@ -34,14 +34,21 @@ def main() -> int:
     ap.add_argument("--weights", default=None, help="MNN weights (default: the packaged default)")
     args = ap.parse_args()
 
-    from roguesim.clip import clip_env, rogue_color
-    from roguesim.commands.render import parse_size
-    from roguesim.drawing import FrameRenderer, RenderSettings
-    from roguesim.frames import Camera, TrackStore, actual_tracks, env_frames
+    from roguesim.render_settings import parse_size
 
     width, height = parse_size(args.size)
-    n = args.frames
-    env = clip_env(args.seed, n / 20 + 5.0, args.weights)
+    env, frames, centres, actual = record(args.seed, args.frames, args.weights, width, height)
+    bench_views(env, frames, centres, actual, width, height, args.zoom)
+    env.close()
+    return 0
+
+
+def record(seed: int, n: int, weights: str | None, width: int, height: int):  # type: ignore[no-untyped-def]
+    """A clip env's `n` frames with their camera centres and actual tracks; prints the scenario line."""
+    from roguesim.clip import clip_env
+    from roguesim.frames import Camera, TrackStore, actual_tracks, env_frames
+
+    env = clip_env(seed, n / 20 + 5.0, weights)
     steps = recording_horizon(env)
     t = time.perf_counter()
     recorded = list(env_frames(env, n + steps))
@@ -61,27 +68,37 @@ def main() -> int:
         f"look-aheads) per frame on average; {len(frames)} frames {width}x{height}; "
         f"simulation {len(recorded) / sim:.0f} steps/s (not counted below)"
     )
+    return env, frames, centres, actual
 
-    def bench(label: str, fn, reps: int = 1) -> None:  # type: ignore[no-untyped-def]
-        fn(0)  # warm-up: fonts, caches, first-touch allocations
-        t0 = time.perf_counter()
-        for _ in range(reps):
-            for k in range(len(frames)):
-                fn(k)
-        dt = (time.perf_counter() - t0) / (reps * len(frames))
-        print(f"{label:<50s} {1 / dt:6.0f} frames/s  {dt * 1e3:6.2f} ms/frame")
 
+def bench(label: str, fn, n_frames: int, reps: int = 1) -> None:  # type: ignore[no-untyped-def]
+    """Time `fn(k)` over every frame index k; print frames per second and ms per frame."""
+    fn(0)  # warm-up: fonts, caches, first-touch allocations
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        for k in range(n_frames):
+            fn(k)
+    dt = (time.perf_counter() - t0) / (reps * n_frames)
+    print(f"{label:<50s} {1 / dt:6.0f} frames/s  {dt * 1e3:6.2f} ms/frame")
+
+
+def bench_views(env, frames, centres, actual, width: int, height: int, zoom: float) -> None:  # type: ignore[no-untyped-def]
+    """Stock highway-env rendering, then this project's renderer with and without overlays and encoding."""
+    from roguesim.clip import rogue_color
+    from roguesim.drawing import FrameRenderer, RenderSettings
+
+    n = len(frames)
     # Stock highway-env frame of the live env's final state: road, vehicles, surfarray capture.
     env.unwrapped.config.update(screen_width=width, screen_height=height)
     env.unwrapped.render_mode = "rgb_array"
-    bench("highway-env env.render() (stock, reference)", lambda k: env.unwrapped.render())
+    bench("highway-env env.render() (stock, reference)", lambda k: env.unwrapped.render(), n)
 
     bare = FrameRenderer(
         env.unwrapped.road,
         RenderSettings(
             width=width,
             height=height,
-            scaling=args.zoom,
+            scaling=zoom,
             hud=False,
             labels=False,
             lookahead=False,
@@ -89,14 +106,14 @@ def main() -> int:
         ),
         rogue_color=rogue_color(env),
     )
-    bench("render only (road, vehicles, capture)", lambda k: bare.draw(frames[k], centres[k]))
+    bench("render only (road, vehicles, capture)", lambda k: bare.draw(frames[k], centres[k]), n)
 
     full = FrameRenderer(
         env.unwrapped.road,
-        RenderSettings(width=width, height=height, scaling=args.zoom),
+        RenderSettings(width=width, height=height, scaling=zoom),
         rogue_color=rogue_color(env),
     )
-    bench("render + overlays + HUD", lambda k: full.draw(frames[k], centres[k], actual[k], "actual"))
+    bench("render + overlays + HUD", lambda k: full.draw(frames[k], centres[k], actual[k], "actual"), n)
 
     # Worst case for the overlays: zoomed out to 1 px/m, the whole traffic stretch and every rogue
     # vehicle's look-ahead and actual track are in view.
@@ -109,6 +126,7 @@ def main() -> int:
     bench(
         f"  (zoomed out: all {visible:.0f} look-aheads in view)",
         lambda k: wide.draw(frames[k], centres[k], actual[k]),
+        n,
     )
 
     def pointwise(k: int) -> None:
@@ -118,7 +136,7 @@ def main() -> int:
         for pts in [*actual[k].values(), *frames[k].pred_positions]:
             [surf.pos2pix(x, y) for x, y in pts]
 
-    bench("  (+ overlay points through pos2pix, 1 by 1)", pointwise)
+    bench("  (+ overlay points through pos2pix, 1 by 1)", pointwise, n)
 
     for preset in ("ultrafast", "superfast", "veryfast"):
         encode(preset, full, frames, centres, actual, 20.0, width, height)
@@ -132,10 +150,9 @@ def main() -> int:
     bench(
         "old view 1280x320 @ 5.5: render + overlays + HUD",
         lambda k: old.draw(frames[k], centres[k], actual[k]),
+        n,
     )
     encode("ultrafast", old, frames, centres, actual, 20.0, 1280, 320, "old view 1280x320 @ 5.5: + H.264")
-    env.close()
-    return 0
 
 
 def encode(

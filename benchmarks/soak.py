@@ -82,24 +82,7 @@ def sizes(env: envs.RogueHighwayEnv) -> dict[str, float]:
 
 def main(argv: list[str] | None = None) -> int:
     """Run the soak and print its table; exit status 1 when memory grew."""
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--minutes", type=float, default=60.0, help="simulated minutes (default 60)")
-    ap.add_argument(
-        "--episode-minutes",
-        type=float,
-        default=None,
-        help="reset every M simulated minutes (default: one episode for the whole run)",
-    )
-    ap.add_argument("--every", type=float, default=1.0, help="report every N simulated minutes (default 1)")
-    ap.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed + 1, ...)")
-    ap.add_argument("--weights", default=None, help="weights name or path (default: packaged default)")
-    ap.add_argument(
-        "--tolerance",
-        type=float,
-        default=10.0,
-        help="MiB of RSS growth after the first interval still counted as flat (default 10)",
-    )
-    args = ap.parse_args(argv)
+    args = _parser().parse_args(argv)
     weights = args.weights if args.weights is not None else default_weights()
     episode_minutes = args.episode_minutes or args.minutes
 
@@ -152,20 +135,49 @@ def main(argv: list[str] | None = None) -> int:
     elapsed = time.perf_counter() - began
     env.close()
 
+    return 1 if _summary(rows, start_rss, total, elapsed, args.tolerance) else 0
+
+
+def _parser() -> argparse.ArgumentParser:
+    """The soak's options."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=60.0, help="simulated minutes (default 60)")
+    ap.add_argument(
+        "--episode-minutes",
+        type=float,
+        default=None,
+        help="reset every M simulated minutes (default: one episode for the whole run)",
+    )
+    ap.add_argument("--every", type=float, default=1.0, help="report every N simulated minutes (default 1)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the first episode (then seed + 1, ...)")
+    ap.add_argument("--weights", default=None, help="weights name or path (default: packaged default)")
+    ap.add_argument(
+        "--tolerance",
+        type=float,
+        default=10.0,
+        help="MiB of RSS growth after the first interval still counted as flat (default 10)",
+    )
+    return ap
+
+
+def _summary(
+    rows: list[tuple[float, float, float]], start_rss: float, total: int, elapsed: float, tolerance: float
+) -> bool:
+    """Print the RSS and speed summary lines; whether memory grew beyond `tolerance` MiB."""
     first, last = rows[0], rows[-1]
     peak = max(r[1] for r in rows)
-    grew = last[1] - first[1] > args.tolerance
+    grew = last[1] - first[1] > tolerance
     print(
         f"RSS: start {start_rss:.1f} MiB, after the first interval {first[1]:.1f} MiB, "
         f"end {last[1]:.1f} MiB, "
         f"peak {peak:.1f} MiB; growth after the first interval {last[1] - first[1]:+.1f} MiB "
-        f"({'GREW' if grew else 'flat'}, tolerance {args.tolerance:g} MiB)"
+        f"({'GREW' if grew else 'flat'}, tolerance {tolerance:g} MiB)"
     )
     print(
         f"steps/s: first interval {first[2]:.0f}, last {last[2]:.0f}, mean {total / elapsed:.0f} "
         f"({elapsed:.0f} s wall for {total} steps)"
     )
-    return 1 if grew else 0
+    return grew
 
 
 if __name__ == "__main__":

@@ -20,13 +20,13 @@ import numpy as np
 from roguesim.envs.array_road import ArrayRoad
 from roguesim.envs.snapshot import TrafficSnapshot
 from roguesim.envs.traffic_arrays import F_HEADING, F_LENGTH, F_SPEED, F_WIDTH, F_X, F_Y, I_VID
-from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.conflicts import (
     constant_velocity_paths,
     first_conflicts_with_cv,
     lookahead_conflicts,
     path_headings,
 )
+from roguesim.predictor.kernel_cache import numba_cache_dir
 
 
 class Bodies(NamedTuple):

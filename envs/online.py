@@ -85,8 +85,8 @@ from roguesim.predictor import (
     mnn_prime,
     mnn_step,
 )
-from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.context import frame_context
+from roguesim.predictor.kernel_cache import numba_cache_dir
 from roguesim.predictor.kernels import BACKENDS, horizon_positions, mnn_step_rows, rollout_positions
 from roguesim.predictor.mnn import horizon_offsets
 

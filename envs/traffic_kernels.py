@@ -22,7 +22,7 @@ import math
 
 import numpy as np
 
-from roguesim.predictor.cache import numba_cache_dir
+from roguesim.predictor.kernel_cache import numba_cache_dir
 
 numba_cache_dir()  # before the first @njit(cache=True): compiled kernels go to the user cache directory
 

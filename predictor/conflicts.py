@@ -30,8 +30,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.errors import PredictorError
+from roguesim.predictor.kernel_cache import numba_cache_dir
 
 
 @dataclass(frozen=True)

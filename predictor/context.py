@@ -18,8 +18,8 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.errors import PredictorError
+from roguesim.predictor.kernel_cache import numba_cache_dir
 
 LEADER_RANGE = 100.0  # m: an own-lane vehicle further ahead than this is no leader
 AHEAD_RANGE = 50.0  # m: "traffic ahead" is within this distance

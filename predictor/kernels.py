@@ -6,7 +6,7 @@ tests/test_predictor_mnn.py checks them equal) on the state row of `mnn.state_sl
 compiled loop: the NumPy version pays ~10 us of call overhead per step, 1 ms for 20 vehicles x
 100 steps. `mnn_step_rows` and `horizon_positions` (what the online predictor runs every step) are
 equal to their NumPy references bit for bit. Compiled kernels are cached on disk in the user's
-cache directory (`roguesim.predictor.cache`), not beside the package.
+cache directory (`roguesim.predictor.kernel_cache`), not beside the package.
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.errors import PredictorError
+from roguesim.predictor.kernel_cache import numba_cache_dir
 from roguesim.predictor.mnn import (
     N_IO,
     PARAM_NAMES,

@@ -42,8 +42,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.errors import PredictorError
+from roguesim.predictor.kernel_cache import numba_cache_dir
 from roguesim.predictor.mnn import forward
 
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from roguesim.predictor.atomic import atomic_path
+from roguesim.predictor.atomic_files import atomic_path
 from roguesim.predictor.errors import PredictorError
 from roguesim.predictor.mnn import N_IO, PARAM_NAMES, MNNParams, param_shapes
 

@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from roguesim import progress as progress_bars
 from roguesim.drawing import DEFAULT_SIZE, DEFAULT_ZOOM, ROGUE_COLOR, FrameRenderer, RenderSettings
@@ -30,6 +30,9 @@ from roguesim.frames import (
     frame_from_env,
     recorded_frames,
 )
+
+if TYPE_CHECKING:
+    from roguesim.dataset_meta import EpisodeInfo
 
 DEMO_START = 3.0  # the predictor's default history: every rogue car on the road has a look-ahead
 DEMO_SEED = 3  # a busy view: about 5 rogue cars with look-aheads on screen (seeds 0-9: 1.2 to 5.3)
@@ -382,20 +385,14 @@ def render_recorded(
     at the recording's dt, so the look-aheads equal the live ones for the same traffic. `seconds`
     None: the whole episode from `start`.
     """
-    from roguesim.dataset import list_episodes, read_episode
+    from roguesim.dataset import read_episode
     from roguesim.envs.online import OnlinePredictor, load_prediction_weights
 
     start = _check_seconds("render_recorded.start", start, positive=False)
     if seconds is not None:
         seconds = _check_seconds("render_recorded.seconds", seconds, positive=True)
-    if isinstance(episode, bool) or not isinstance(episode, int) or episode < 0:
-        raise RoguesimError(f"render_recorded.episode = {episode!r}: must be an integer >= 0")
     data_dir = Path(data)
-    infos = {info.index: info for info in list_episodes(data_dir)}
-    info = infos.get(episode)
-    if info is None:
-        have = ", ".join(str(i) for i in sorted(infos)[:12])
-        raise RoguesimError(f"render_recorded.episode = {episode}: not in {data_dir} (episodes: {have})")
+    info = _recorded_episode(data_dir, episode)
     outputs = _outputs(out, gif, still, "render_recorded", [info.data_file, info.metadata_file, data_dir])
     follow_id = parse_follow(follow, "render_recorded.follow")
     settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
@@ -442,6 +439,20 @@ def render_recorded(
         predictor.accuracy_table(),
         view,
     )
+
+
+def _recorded_episode(data_dir: Path, episode: int) -> EpisodeInfo:
+    """Episode `episode` of the dataset in `data_dir`; RoguesimError naming the episodes it holds."""
+    from roguesim.dataset import list_episodes
+
+    if isinstance(episode, bool) or not isinstance(episode, int) or episode < 0:
+        raise RoguesimError(f"render_recorded.episode = {episode!r}: must be an integer >= 0")
+    infos = {info.index: info for info in list_episodes(data_dir)}
+    info = infos.get(episode)
+    if info is None:
+        have = ", ".join(str(i) for i in sorted(infos)[:12])
+        raise RoguesimError(f"render_recorded.episode = {episode}: not in {data_dir} (episodes: {have})")
+    return info
 
 
 def _recorded_rogue_color(metadata: dict) -> tuple[int, int, int]:

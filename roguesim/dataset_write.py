@@ -1,6 +1,6 @@
 """Writing dataset episodes: deterministic encoding, chunked streaming, and the two renames
 (data file, then the metadata file that marks the episode complete) through
-`roguesim.predictor.atomic`."""
+`roguesim.predictor.atomic_files`."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ from roguesim.dataset_schema import (
     units,
 )
 from roguesim.errors import RoguesimError
-from roguesim.predictor.atomic import atomic_path, atomic_write_bytes, temporary_path
+from roguesim.predictor.atomic_files import atomic_path, atomic_write_bytes, temporary_path
 
 # Parquet writer settings are fixed so the bytes depend on the data only (no timestamps, no
 # writer-chosen defaults that could change between calls).

@@ -8,8 +8,6 @@ Everything goes to an off-screen pygame surface, so it works with no `DISPLAY` a
 from __future__ import annotations
 
 import os
-import sys
-from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -35,8 +33,9 @@ from roguesim.envs.overlay import (  # noqa: E402
     outside_car,
     world_to_pixels,
 )
-from roguesim.errors import RoguesimError  # noqa: E402
 from roguesim.frames import KIND_EGO, KIND_NORMAL, KIND_ROGUE, FrameState  # noqa: E402
+from roguesim.pixels import frame_is_blank, pixel_format, to_rgb  # noqa: E402
+from roguesim.render_settings import DEFAULT_BEHIND, DEFAULT_SIZE, DEFAULT_ZOOM, RenderSettings  # noqa: E402
 
 if TYPE_CHECKING:
     from highway_env.road.road import Road
@@ -47,42 +46,19 @@ ROGUE_COLOR = (255, 150, 20)
 CRASHED_COLOR = (255, 100, 100)
 HUD_TEXT = (255, 255, 255)
 _KIND_COLORS = {KIND_NORMAL: NORMAL_COLOR, KIND_ROGUE: ROGUE_COLOR, KIND_EGO: EGO_COLOR}
-__all__ = ["ACTUAL_RED", "LOOKAHEAD_GREEN", "ROAD_GREY", "FrameRenderer", "RenderSettings", "world_to_pixels"]
-
-# The default view: a 1920-pixel-wide strip at 8.5 px/m shows 226 m of road, so a 5 s look-ahead
-# at up to 40 m/s (200 m) fits ahead of the followed car, and the 16 m of a 4-lane road fill 136
-# of the 200 rows (68 %); the rows above and below the road hold the heads-up line and the legend.
-DEFAULT_SIZE = (1920, 200)
-DEFAULT_ZOOM = 8.5
-DEFAULT_BEHIND = 20.0  # metres of road shown behind the followed car's centre
-
-
-@dataclass(frozen=True)
-class RenderSettings:
-    """Frame size, zoom, camera placement and which layers to draw."""
-
-    width: int = DEFAULT_SIZE[0]
-    height: int = DEFAULT_SIZE[1]
-    scaling: float = DEFAULT_ZOOM  # pixels per metre (zoom); highway-env's default is 5.5
-    # The followed car sits this far from the frame's left edge (at most 30 % of the frame width),
-    # so the frame looks ahead of it: its look-ahead and those of the cars near it fit.
-    behind: float = DEFAULT_BEHIND
-    hud: bool = True
-    labels: bool = True  # rogue vehicle ids next to their cars
-    lookahead: bool = True
-    actual: bool = True
-    fade: float = 0.8  # how far the look-ahead colour fades toward the road grey at the horizon
-
-    def __post_init__(self) -> None:
-        if not (16 <= self.width <= 7680 and 16 <= self.height <= 4320):
-            raise RoguesimError(
-                f"RenderSettings.width/height = {self.width}x{self.height}: width must be 16..7680, "
-                "height 16..4320"
-            )
-        if not (0.2 <= self.scaling <= 100.0):
-            raise RoguesimError(f"RenderSettings.scaling = {self.scaling}: must be 0.2..100 pixels per metre")
-        if not (0.0 <= self.behind <= 1e4):
-            raise RoguesimError(f"RenderSettings.behind = {self.behind}: must be 0..10000 metres")
+__all__ = [
+    "ACTUAL_RED",
+    "DEFAULT_BEHIND",
+    "DEFAULT_SIZE",
+    "DEFAULT_ZOOM",
+    "LOOKAHEAD_GREEN",
+    "ROAD_GREY",
+    "FrameRenderer",
+    "RenderSettings",
+    "frame_is_blank",
+    "to_rgb",
+    "world_to_pixels",
+]
 
 
 class _VehicleSprites:
@@ -219,7 +195,7 @@ class FrameRenderer:
         self.road = road
         self.background = _RoadBackground(road, self.surface)
         self.sprites = _VehicleSprites(self.surface)
-        self.pixel_format = _pixel_format(self.surface)
+        self.pixel_format = pixel_format(self.surface)
         extent = road_lateral_extent(road)
         # A road that fits in the frame is held still vertically, so a zig-zagging followed car
         # does not shake the picture.
@@ -474,32 +450,3 @@ class FrameRenderer:
             x += piece.get_width() + gap
         self._legends[actual_label] = img
         return img
-
-
-def frame_is_blank(rgb: np.ndarray) -> bool:
-    """True when an (H, W, 3) frame is a single colour (e.g. the black frames of a disabled viewer)."""
-    a = np.asarray(rgb).reshape(-1, 3)
-    return bool(a.size == 0 or (a == a[0]).all())
-
-
-def _pixel_format(surface: pygame.Surface) -> str:
-    """ffmpeg's name for the memory layout of a 32-bit surface (e.g. 'bgr0'), or 'rgb24' to repack."""
-    if surface.get_bitsize() != 32 or surface.get_pitch() != surface.get_width() * 4:
-        return "rgb24"
-    layout = ["0"] * 4
-    for name, mask in zip("rgba", surface.get_masks()):
-        if mask:
-            shift = int(mask).bit_length() - 8
-            byte = shift // 8 if sys.byteorder == "little" else 3 - shift // 8
-            layout[byte] = name
-    fmt = "".join(layout)
-    return fmt if fmt in ("bgr0", "rgb0", "0rgb", "0bgr", "bgra", "rgba", "argb", "abgr") else "rgb24"
-
-
-def to_rgb(data: bytes, pixel_format: str, width: int, height: int) -> np.ndarray:
-    """Frame bytes in `pixel_format` ('rgb24' or a 4-byte packed layout like 'bgr0') as (H, W, 3) RGB."""
-    a = np.frombuffer(data, np.uint8)
-    if pixel_format == "rgb24":
-        return a.reshape(height, width, 3)
-    a = a.reshape(height, width, 4)
-    return a[..., [pixel_format.index(c) for c in "rgb"]]

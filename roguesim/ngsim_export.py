@@ -25,7 +25,7 @@ import pyarrow.csv as pacsv
 from roguesim.dataset import EpisodeInfo, list_episodes, read_episode
 from roguesim.errors import RoguesimError
 from roguesim.outputs import check_output_file
-from roguesim.predictor.atomic import atomic_path
+from roguesim.predictor.atomic_files import atomic_path
 from roguesim.predictor.ngsim import FEET, NGSIM_DT
 from roguesim.predictor.ngsim import TXT_COLUMNS as NGSIM_COLUMNS
 
@@ -76,16 +76,7 @@ def episode_ngsim_table(table: pa.Table, info: EpisodeInfo, rogue_only: bool = F
     stride = _stride(info)
     frame = table.column("frame").to_numpy()
     vid = table.column("vehicle_id").to_numpy().astype(np.int64)
-    if vid.max(initial=0) + 1 >= VEHICLE_BLOCK:
-        raise RoguesimError(
-            f"{info.data_file}: vehicle_id {int(vid.max())} does not fit the NGSIM id "
-            f"block of {VEHICLE_BLOCK}"
-        )
-    n_frames = int(frame.max()) // stride + 1
-    if n_frames > FRAME_BLOCK:
-        raise RoguesimError(
-            f"{info.data_file}: {n_frames} frames at 10 Hz do not fit the NGSIM frame block of {FRAME_BLOCK}"
-        )
+    _check_id_blocks(info, vid, frame, stride)
     col = {
         name: table.column(name).to_numpy()
         for name in (
@@ -105,19 +96,7 @@ def episode_ngsim_table(table: pa.Table, info: EpisodeInfo, rogue_only: bool = F
     front_x = col["x"] + half * np.cos(col["heading"])
     front_y = col["y"] + half * np.sin(col["heading"])
 
-    # Rows are sorted by (frame, vehicle_id), so this key is sorted and a leader's row is found by
-    # binary search.
-    span = int(vid.max(initial=0)) + 1
-    frame64 = frame.astype(np.int64)
-    keys = frame64 * span + vid
-    leader = col["leader_id"].astype(np.int64)
-    has_leader = (leader >= 0) & (leader < span)
-    wanted = frame64 * span + np.where(has_leader, leader, 0)
-    lead_rows = np.minimum(np.searchsorted(keys, wanted), len(keys) - 1)
-    found = has_leader & (keys[lead_rows] == wanted)
-    # NGSIM's Preceding 0 means "none", and the ego of episode 0 has Vehicle_ID 0: behind it, no headway.
-    found &= ~((info.index == 0) & (leader == 0))
-    space = np.where(found, front_x[lead_rows] - front_x, 0.0) * FEET_PER_METRE
+    found, space = _space_headways(info, frame, vid, col["leader_id"].astype(np.int64), front_x)
 
     keep = frame % stride == 0
     if rogue_only:
@@ -164,6 +143,38 @@ def episode_ngsim_table(table: pa.Table, info: EpisodeInfo, rogue_only: bool = F
     )
     # NGSIM files list each vehicle's rows together, in frame order.
     return result.take(pa.array(np.lexsort((frame_id, ngsim_vid))))
+
+
+def _check_id_blocks(info: EpisodeInfo, vid: np.ndarray, frame: np.ndarray, stride: int) -> None:
+    """RoguesimError unless the episode's vehicle ids and 10 Hz frames fit NGSIM's id blocks."""
+    if vid.max(initial=0) + 1 >= VEHICLE_BLOCK:
+        raise RoguesimError(
+            f"{info.data_file}: vehicle_id {int(vid.max())} does not fit the NGSIM id "
+            f"block of {VEHICLE_BLOCK}"
+        )
+    n_frames = int(frame.max()) // stride + 1
+    if n_frames > FRAME_BLOCK:
+        raise RoguesimError(
+            f"{info.data_file}: {n_frames} frames at 10 Hz do not fit the NGSIM frame block of {FRAME_BLOCK}"
+        )
+
+
+def _space_headways(
+    info: EpisodeInfo, frame: np.ndarray, vid: np.ndarray, leader: np.ndarray, front_x: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(leader found, front-to-front space headway [ft], 0 without a leader) of every row."""
+    # Rows are sorted by (frame, vehicle_id), so this key is sorted and a leader's row is found by
+    # binary search.
+    span = int(vid.max(initial=0)) + 1
+    frame64 = frame.astype(np.int64)
+    keys = frame64 * span + vid
+    has_leader = (leader >= 0) & (leader < span)
+    wanted = frame64 * span + np.where(has_leader, leader, 0)
+    lead_rows = np.minimum(np.searchsorted(keys, wanted), len(keys) - 1)
+    found = has_leader & (keys[lead_rows] == wanted)
+    # NGSIM's Preceding 0 means "none", and the ego of episode 0 has Vehicle_ID 0: behind it, no headway.
+    found &= ~((info.index == 0) & (leader == 0))
+    return found, np.where(found, front_x[lead_rows] - front_x, 0.0) * FEET_PER_METRE
 
 
 def _left_edge(info: EpisodeInfo) -> float:

@@ -9,7 +9,7 @@ from pathlib import Path
 from types import TracebackType
 
 from roguesim.errors import RoguesimError
-from roguesim.predictor.atomic import process_alive, temporary_path
+from roguesim.predictor.atomic_files import process_alive, temporary_path
 
 
 def _same(a: Path, b: Path) -> bool:

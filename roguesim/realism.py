@@ -250,28 +250,50 @@ def _group_rates(t: Trajectories, rows: np.ndarray, counts: np.ndarray) -> dict:
     return {"count": int(c), "per_vehicle_km": _per(c, km), "per_vehicle_hour": _per(c, hours)}
 
 
+@dataclass(frozen=True)
+class _Groups:
+    """Row masks the report's sections share."""
+
+    road: np.ndarray  # traffic (not the driven ego)
+    normal: np.ndarray  # normal drivers (and NGSIM's)
+    cars: np.ndarray
+    heavy: np.ndarray
+    moving: np.ndarray  # not crashed
+
+
 def report(t: Trajectories, window: float = 10.0) -> dict:
     """Every realism metric of `t`, as a nested dict of plain numbers (NaN where undefined)."""
     lead = leaders(t)
-    road = t.behaviour != "ego"  # the driven ego is not part of the traffic's statistics
-    normal = t.behaviour == np.array(["normal", "ngsim"])[:, None]
-    normal = normal.any(axis=0)
-    cars = np.isin(t.vehicle_class, list(CAR_CLASSES))
-    heavy = np.isin(t.vehicle_class, list(HEAVY_CLASSES))
-    moving = ~t.crashed
+    g = _Groups(
+        road=t.behaviour != "ego",  # the driven ego is not part of the traffic's statistics
+        normal=(t.behaviour == np.array(["normal", "ngsim"])[:, None]).any(axis=0),
+        cars=np.isin(t.vehicle_class, list(CAR_CLASSES)),
+        heavy=np.isin(t.vehicle_class, list(HEAVY_CLASSES)),
+        moving=~t.crashed,
+    )
     out: dict = {
         "samples": len(t),
         "vehicles": int(len(np.unique(np.stack([t.episode, t.vehicle_id]), axis=1).T)) if len(t) else 0,
         "episodes": int(len(np.unique(t.episode))),
-        "vehicle_km": float(t.speed[road].sum() * t.dt / 1000.0),
-        "vehicle_hours": float(road.sum() * t.dt / 3600.0),
+        "vehicle_km": float(t.speed[g.road].sum() * t.dt / 1000.0),
+        "vehicle_hours": float(g.road.sum() * t.dt / 3600.0),
         "speed_limit": t.speed_limit,
     }
-    # Speeds over time, in windows of `window` seconds.
+    out.update(_speed_metrics(t, g, window))
+    out.update(_headway_metrics(t, g, lead))
+    changes = lane_changes(t)
+    out.update(_lane_metrics(t, g, lead, changes))
+    out.update(_safety_metrics(t, g, lead, out["episodes"]))
+    out["rogue"] = _rogue_signatures(t, lead, changes)
+    return out
+
+
+def _speed_metrics(t: Trajectories, g: _Groups, window: float) -> dict:
+    """Speeds over time, in windows of `window` seconds, and against the desired speed."""
     win = np.floor(t.time / window).astype(np.int64)
     windows = []
     for w in np.unique(win):
-        sel = (win == w) & road
+        sel = (win == w) & g.road
         windows.append(
             {
                 "start": float(w * window),
@@ -279,25 +301,29 @@ def report(t: Trajectories, window: float = 10.0) -> dict:
                 "share_below_1ms": _share(t.speed[sel] < 1.0),
             }
         )
-    out["speed_over_time"] = windows
+    out: dict = {"speed_over_time": windows}
     per_episode_window = []
     for e in np.unique(t.episode):
         for w in np.unique(win[t.episode == e]):
-            sel = (win == w) & (t.episode == e) & road
+            sel = (win == w) & (t.episode == e) & g.road
             per_episode_window.append(_share(t.speed[sel] < 1.0))
     out["worst_window_share_below_1ms"] = (
         float(max(per_episode_window)) if per_episode_window else float("nan")
     )
-    out["mean_speed"] = float(t.speed[road].mean()) if road.any() else float("nan")
+    out["mean_speed"] = float(t.speed[g.road].mean()) if g.road.any() else float("nan")
     if t.desired_speed is not None:
-        sel = normal & moving & np.isfinite(t.desired_speed) & (t.desired_speed > 0)
+        sel = g.normal & g.moving & np.isfinite(t.desired_speed) & (t.desired_speed > 0)
         out["normal_speed_over_desired"] = float(np.mean(t.speed[sel] / t.desired_speed[sel]))
-    # Headways by speed band (normal cars; all road users in a second table).
+    return out
+
+
+def _headway_metrics(t: Trajectories, g: _Groups, lead: Leaders) -> dict:
+    """Time headways of normal cars by speed band, and above 15 m/s."""
     bands = []
-    valid = np.isfinite(lead.headway) & moving
+    valid = np.isfinite(lead.headway) & g.moving
     for lo, hi in HEADWAY_BANDS:
         band = valid & (t.speed >= lo) & (t.speed < hi)
-        h = lead.headway[band & normal & cars]
+        h = lead.headway[band & g.normal & g.cars]
         bands.append(
             {
                 "band": [lo, hi if np.isfinite(hi) else None],
@@ -307,33 +333,45 @@ def report(t: Trajectories, window: float = 10.0) -> dict:
                 "share_below_0_5s": _share(h < 0.5) if h.size else float("nan"),
             }
         )
-    out["headways_normal_cars"] = bands
-    fast_normal = valid & (t.speed >= 15.0) & normal & cars
-    out["normal_headway_above_15ms"] = {
-        "median": _median(lead.headway[fast_normal]),
-        "share_below_1s": _share(lead.headway[fast_normal] < 1.0),
+    fast_normal = valid & (t.speed >= 15.0) & g.normal & g.cars
+    return {
+        "headways_normal_cars": bands,
+        "normal_headway_above_15ms": {
+            "median": _median(lead.headway[fast_normal]),
+            "share_below_1s": _share(lead.headway[fast_normal] < 1.0),
+        },
     }
-    # Lane changes and lane use.
-    changes = lane_changes(t)
+
+
+def _lane_metrics(t: Trajectories, g: _Groups, lead: Leaders, changes: np.ndarray) -> dict:
+    """Lane changes, start-up headway, lane use by class, heavy vehicles' lanes and speed, lateral noise."""
+    road, normal, heavy = g.road, g.normal, g.heavy
     durations = lane_change_durations(t, changes & road & normal)
-    out["lane_changes"] = {
-        "all": _group_rates(t, road, changes),
-        "normal": _group_rates(t, road & normal, changes),
-        "normal_duration_median": _median(durations),
+    out: dict = {
+        "lane_changes": {
+            "all": _group_rates(t, road, changes),
+            "normal": _group_rates(t, road & normal, changes),
+            "normal_duration_median": _median(durations),
+        },
+        "startup_min_headway": startup_headway(t, lead),
     }
-    out["startup_min_headway"] = startup_headway(t, lead)
     lanes = np.unique(t.lane[road])
     use = {}
-    for group, sel in (("cars", road & cars), ("heavy", road & heavy), ("all", road)):
+    for group, sel in (("cars", road & g.cars), ("heavy", road & heavy), ("all", road)):
         if sel.any():
             use[group] = {int(lane): _share(t.lane[sel] == lane) for lane in lanes}
     out["lane_use"] = use
     out["heavy_leftmost_share"] = _share(t.lane == lanes.min(), road & heavy) if heavy.any() else float("nan")
     out["heavy_max_speed"] = float(np.quantile(t.speed[road & heavy], 0.999)) if heavy.any() else float("nan")
     # Lateral noise in lane keeping.
-    sd = lateral_sd(t, road & normal & moving)
+    sd = lateral_sd(t, road & normal & g.moving)
     out["normal_lateral_sd"] = {"median": _median(sd), "stays": int(sd.size)}
-    # Crashes and near-misses by behaviour.
+    return out
+
+
+def _safety_metrics(t: Trajectories, g: _Groups, lead: Leaders, episodes: int) -> dict:
+    """Crashes and near-misses by behaviour; near-misses made by rogue and normal drivers."""
+    road, normal = g.road, g.normal
     was = t.shifted(t.crashed.astype(np.int8), -1, 0).astype(bool)
     crashes = t.crashed & ~was & ~t.track_start
     near = _near_miss_events(t, lead)
@@ -355,15 +393,15 @@ def report(t: Trajectories, window: float = 10.0) -> dict:
             "near_misses_made": _group_rates(t, sel, made),
             "near_misses_involved": _group_rates(t, sel, involved),
         }
-    out["by_behaviour"] = by
     rogue = road & ~normal
-    out["near_misses_made_per_vehicle_km"] = {
-        "normal": _group_rates(t, road & normal, made)["per_vehicle_km"],
-        "rogue": _group_rates(t, rogue, made)["per_vehicle_km"] if rogue.any() else float("nan"),
+    return {
+        "by_behaviour": by,
+        "near_misses_made_per_vehicle_km": {
+            "normal": _group_rates(t, road & normal, made)["per_vehicle_km"],
+            "rogue": _group_rates(t, rogue, made)["per_vehicle_km"] if rogue.any() else float("nan"),
+        },
+        "crashes_per_episode": _per(float(crashes[road].sum()), episodes),
     }
-    out["crashes_per_episode"] = _per(float(crashes[road].sum()), out["episodes"])
-    out["rogue"] = _rogue_signatures(t, lead, changes)
-    return out
 
 
 def _rogue_signatures(t: Trajectories, lead: Leaders, changes: np.ndarray) -> dict:

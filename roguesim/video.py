@@ -19,7 +19,7 @@ from types import TracebackType
 import numpy as np
 
 from roguesim.errors import RoguesimError
-from roguesim.predictor.atomic import atomic_path, remove_stale_temporaries, temporary_path
+from roguesim.predictor.atomic_files import atomic_path, remove_stale_temporaries, temporary_path
 
 FORMATS = {".mp4": "mp4", ".gif": "gif"}
 _STOP = object()

@@ -183,7 +183,7 @@ def test_horizon_network_with_context_trains_saves_and_evaluates(ngsim_file, tmp
 
 def test_json_never_prints_nan_or_infinity():
     """`evaluate --json` is strict JSON: a non-finite figure is null."""
-    from roguesim.commands.evaluate import evaluation_json
+    from roguesim.evaluation_json import evaluation_json
 
     class Result:
         def to_json(self):

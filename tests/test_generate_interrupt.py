@@ -195,7 +195,7 @@ def test_manifest_is_the_first_file(tmp_path):
 def test_an_interrupt_anywhere_in_an_episode_write_leaves_it_whole_or_absent(tmp_path, monkeypatch, fail_at):
     """Ctrl-C landing at each point of writing one episode (data rename, metadata rename, the
     directory sync after it): never metadata without its data file, never data without metadata."""
-    import roguesim.predictor.atomic as atomic
+    import roguesim.predictor.atomic_files as atomic
 
     table = dataset.synthetic_table(frames=10)
     episode = dataset.encode_episode(0, table, {"seed": 1, "dt": 0.05}, "parquet")

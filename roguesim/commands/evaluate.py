@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import argparse
-import json
-import math
 
-from roguesim.commands.train import add_track_source_arguments, load_training_tracks
+from roguesim.evaluation_json import evaluation_json, min_duration_of
+from roguesim.track_sources import add_track_source_arguments, load_training_tracks
 
 # Library names in error messages -> this command's flags (roguesim.cli swaps them in).
 FLAGS = {"set allow_overlap=True": "pass --allow-overlap"}
@@ -87,36 +86,6 @@ class _Bar:
 
 def _progress_bar(enabled: bool) -> _Bar | None:
     return _Bar() if enabled else None
-
-
-def min_duration_of(params, given: float | None) -> float:
-    """`given`, else the weights' own NGSIM loading setting, else the train default."""
-    from roguesim.commands.train import NGSIM_MIN_DURATION
-
-    if given is not None:
-        return float(given)
-    for source in params.provenance.get("sources", []):
-        if source.get("kind") == "ngsim" and "min_duration" in source:
-            return float(source["min_duration"])
-    return NGSIM_MIN_DURATION
-
-
-def _finite(value):
-    """A JSON-safe copy: NaN and infinities become None (null), never Infinity/NaN."""
-    if isinstance(value, dict):
-        return {k: _finite(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_finite(v) for v in value]
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
-def evaluation_json(result, weights: str) -> str:
-    """The documented `evaluate --json` object as one line of strict JSON."""
-    out = result.to_json()
-    out["weights"] = str(weights)
-    return json.dumps(_finite(out), allow_nan=False)
 
 
 def run(args: argparse.Namespace) -> int:

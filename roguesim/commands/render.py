@@ -7,6 +7,7 @@ import sys
 
 from roguesim import progress
 from roguesim.errors import RoguesimError
+from roguesim.render_settings import parse_size
 
 # Library argument names -> this command's flags, for error messages.
 FLAGS = {
@@ -99,14 +100,6 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--still", metavar="PNG", help="also save the clip's middle frame as a lossless PNG")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    """--size 'WxH' -> (W, H)."""
-    w, sep, h = str(text).lower().partition("x")
-    if not (sep and w.isdigit() and h.isdigit() and len(w) < 6 and len(h) < 6):
-        raise RoguesimError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 1920x200")
-    return int(w), int(h)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -3,24 +3,8 @@
 from __future__ import annotations
 
 import argparse
-import sys
-from pathlib import Path
 
-from roguesim.errors import RoguesimError
-
-# NGSIM track parts shorter than a 3 s + 5 s window still teach the network (it trains on whole
-# tracks); keeping them gave lower validation RMSE on the dev sample (see the README).
-NGSIM_MIN_DURATION = 0.0
-
-
-def add_track_source_arguments(p: argparse.ArgumentParser) -> None:
-    """`--ngsim FILE | --data DIR` and `--all-vehicles`, as `load_training_tracks` reads them."""
-    src = p.add_mutually_exclusive_group(required=True)
-    src.add_argument("--ngsim", metavar="FILE", help="NGSIM trajectory file (CSV layout or .txt)")
-    src.add_argument("--data", metavar="DIR", help="dataset written by `roguesim generate`")
-    p.add_argument(
-        "--all-vehicles", action="store_true", help="with --data: every vehicle, not only the rogue ones"
-    )
+from roguesim.track_sources import NGSIM_MIN_DURATION, add_track_source_arguments, load_training_tracks
 
 
 def _field_type(f) -> type:
@@ -119,41 +103,6 @@ def add_parser(subparsers) -> None:
     add_settings_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
-
-
-def load_training_tracks(
-    args: argparse.Namespace, verbose: bool = True, min_duration: float | None = None
-) -> tuple[list, list[dict]]:
-    """Tracks and source descriptions from --ngsim FILE or --data DIR."""
-    if args.ngsim:
-        from roguesim.predictor.ngsim import load_ngsim
-
-        if min_duration is None:
-            min_duration = args.min_duration
-        data = load_ngsim(args.ngsim, min_duration=min_duration)
-        if verbose:
-            print(
-                f"{args.ngsim}: {len(data.tracks)} tracks from {data.vehicles} vehicles "
-                f"({data.rows} rows, {data.duplicate_rows} duplicate rows dropped, "
-                f"{data.skipped_short} track parts under {min_duration:g} s skipped)",
-                file=sys.stderr,
-            )
-        return data.tracks, [dict(data.provenance(), kind="ngsim", min_duration=min_duration)]
-    from roguesim.dataset import load_tracks
-
-    tracks = load_tracks(args.data, rogue_only=not args.all_vehicles)
-    if not tracks:
-        raise RoguesimError(
-            f"{args.data}: the dataset holds no {'' if args.all_vehicles else 'rogue '}vehicle tracks"
-        )
-    return tracks, [
-        {
-            "kind": "dataset",
-            "name": Path(args.data).name,
-            "rogue_only": not args.all_vehicles,
-            "tracks": len(tracks),
-        }
-    ]
 
 
 def run(args: argparse.Namespace) -> int:

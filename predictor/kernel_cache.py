@@ -4,6 +4,9 @@
 go to its `numba/` subdirectory. A `NUMBA_CACHE_DIR` the user set is left as it is. Files there
 are keyed by the source file's path and time stamp, so an upgraded or moved install compiles
 afresh instead of loading a stale kernel; deleting the directory is always safe.
+
+Shared by every package's kernels (predictor's and envs'); it lives in predictor, the lowest layer, so
+no importer reaches upward. Standard library only (numba is imported when a kernel needs it).
 """
 
 from __future__ import annotations

@@ -7,7 +7,9 @@ temporary's name carries the writer's process id: `.NAME.partial-PID-TOKEN.SUFFI
 suffix kept last, for tools that choose a format from it). `remove_stale_temporaries` deletes the
 ones whose process is gone (a killed run) and leaves those of live writers alone.
 
-Standard library only: the predictor package uses it, and it imports nothing of the project.
+The project's one home of file writing, used by predictor (weights), envs and the app (datasets,
+videos, exports): it lives in predictor, the lowest layer, so no importer reaches upward. Standard
+library only; it imports nothing of the project.
 """
 
 from __future__ import annotations
