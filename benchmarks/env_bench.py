@@ -25,8 +25,9 @@ from pathlib import Path
 
 from roguesim import envs
 
+# benchmarks/ on sys.path: generate_bench is a sibling script, not a package module.
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from generate_bench import cpu_seconds  # noqa: E402  (benchmarks/ is on sys.path: a sibling script)
+from generate_bench import cpu_seconds
 
 
 def scenario(n_vehicles: int, engine: str, fast: bool = True, prediction: bool = False) -> dict:

@@ -14,12 +14,12 @@ import numpy as np
 
 # pygame prints a banner on import; the library must stay quiet.
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
-import pygame  # noqa: E402
-from highway_env.road.graphics import LaneGraphics, RoadGraphics, WorldSurface  # noqa: E402
-from highway_env.road.lane import StraightLane  # noqa: E402
-from highway_env.vehicle.graphics import VehicleGraphics  # noqa: E402
+import pygame
+from highway_env.road.graphics import LaneGraphics, RoadGraphics, WorldSurface
+from highway_env.road.lane import StraightLane
+from highway_env.vehicle.graphics import VehicleGraphics
 
-from roguesim.envs.overlay import (  # noqa: E402
+from roguesim.envs.overlay import (
     ACTUAL_FADE,
     ACTUAL_RED,
     CONFLICT_ORANGE,
@@ -33,9 +33,9 @@ from roguesim.envs.overlay import (  # noqa: E402
     outside_car,
     world_to_pixels,
 )
-from roguesim.frames import KIND_EGO, KIND_NORMAL, KIND_ROGUE, FrameState  # noqa: E402
-from roguesim.pixels import frame_is_blank, pixel_format, to_rgb  # noqa: E402
-from roguesim.render_settings import DEFAULT_BEHIND, DEFAULT_SIZE, DEFAULT_ZOOM, RenderSettings  # noqa: E402
+from roguesim.frames import KIND_EGO, KIND_NORMAL, KIND_ROGUE, FrameState
+from roguesim.pixels import frame_is_blank, pixel_format, to_rgb
+from roguesim.render_settings import DEFAULT_BEHIND, DEFAULT_SIZE, DEFAULT_ZOOM, RenderSettings
 
 if TYPE_CHECKING:
     from highway_env.road.road import Road
@@ -188,8 +188,8 @@ class FrameRenderer:
         self.colors = {**_KIND_COLORS, KIND_ROGUE: tuple(rogue_color)}
         s = self.settings
         pygame.font.init()  # fonts need no display
-        size = (s.width, s.height)
-        self.surface = WorldSurface(size, 0, pygame.Surface(size))
+        frame_size = (s.width, s.height)
+        self.surface = WorldSurface(frame_size, 0, pygame.Surface(frame_size))
         self.surface.scaling = s.scaling
         self.surface.centering_position = [min(s.behind * s.scaling / s.width, 0.3), 0.5]
         self.road = road
@@ -199,11 +199,13 @@ class FrameRenderer:
         extent = road_lateral_extent(road)
         # A road that fits in the frame is held still vertically, so a zig-zagging followed car
         # does not shake the picture.
-        fits = extent is not None and (extent[1] - extent[0] + 4) * s.scaling <= s.height
-        self.fixed_y = (extent[0] + extent[1]) / 2 if fits else None
-        # Rows above (and below) a road held still: the heads-up line and the legend go there,
-        # off the traffic, when a line of text fits.
-        margin = int(s.height / 2 - (extent[1] - extent[0]) / 2 * s.scaling) - 3 if fits else 0
+        self.fixed_y: float | None = None
+        margin = 0
+        if extent is not None and (extent[1] - extent[0] + 4) * s.scaling <= s.height:
+            self.fixed_y = (extent[0] + extent[1]) / 2
+            # Rows above (and below) a road held still: the heads-up line and the legend go there,
+            # off the traffic, when a line of text fits.
+            margin = int(s.height / 2 - (extent[1] - extent[0]) / 2 * s.scaling) - 3
         size = max(14, min(26, int(margin * 0.8)))
         self.font = pygame.font.Font(None, size)
         self.hud_margin = margin if margin >= self.font.get_height() + 6 else 0

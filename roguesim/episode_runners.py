@@ -12,14 +12,17 @@ import multiprocessing
 import os
 import signal
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from roguesim import dataset
 from roguesim.errors import RoguesimError
 from roguesim.generate_episode import produce_episode, stream_episode
 from roguesim.generate_settings import GenerateSettings
+
+if TYPE_CHECKING:
+    from multiprocessing.pool import IMapIterator
 
 # A finished episode, handed to the writer in this process.
 Finished = dataset.StreamedEpisode | dataset.EncodedEpisode
@@ -157,13 +160,13 @@ class PoolRunner(EpisodeRunner):
         pool = ctx.Pool(min(self.workers, len(todo)), initializer=_worker_init, initargs=(counter,))
         shown = 0
         try:
-            results: Iterator[dataset.StreamedEpisode] = pool.imap_unordered(
+            results: IMapIterator[dataset.StreamedEpisode] = pool.imap_unordered(
                 _pool_task, [(self.out, settings, i) for i in todo], chunksize=1
             )
             remaining = len(todo)
             while remaining:
                 try:
-                    episode = results.next(timeout=0.25)  # type: ignore[call-arg]
+                    episode = results.next(timeout=0.25)
                 except multiprocessing.TimeoutError:
                     episode = None
                 value = counter.value

@@ -225,7 +225,8 @@ def recorded_frames(table: Any, dt: float, predictor: Any | None = None) -> Iter
         kinds = np.where(rogue[a:b], KIND_ROGUE, KIND_NORMAL).astype(np.int8)
         kinds[ids == 0] = KIND_EGO
         time = float(cols["time"][a])
-        pred_ids, pred_pos, rmse = np.zeros(0, np.int64), np.zeros((0, 0, 2)), {}
+        rmse: dict[float, float] = {}
+        pred_ids, pred_pos = np.zeros(0, np.int64), np.zeros((0, 0, 2))
         if predictor is not None:
             r = np.flatnonzero(rogue[a:b])
             context = None

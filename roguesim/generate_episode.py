@@ -111,7 +111,7 @@ class _Frames:
         group = np.repeat(np.arange(len(items)), counts)
         floats = np.concatenate([f for f, _ in items])
         ints = np.concatenate([i for _, i in items])
-        columns = row_fields(floats, ints, group, codes=True)
+        columns: dict[str, Any] = row_fields(floats, ints, group, codes=True)  # two become Labels
         columns["vehicle_class"] = dataset_schema.Labels(columns["vehicle_class"], CLASS_NAMES)
         columns["behaviour"] = dataset_schema.Labels(columns["behaviour"], KIND_NAMES)
         return columns, counts

@@ -114,7 +114,10 @@ def online_check(weights: str | Path, seconds: float, seed: int = ONLINE_SEED) -
         while not done:
             _, _, terminated, truncated, _ = env.step(None)
             done = terminated or truncated
-        accuracy = env.online_predictor.accuracy()
+        predictor = env.online_predictor
+        if predictor is None:  # the config asks for prediction, so the env always makes one
+            raise RoguesimError(f"online check with weights {weights}: the env made no online predictor")
+        accuracy = predictor.accuracy()
     finally:
         env.close()
     return {"seconds": seconds, "seed": seed, **accuracy}

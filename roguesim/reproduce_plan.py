@@ -161,7 +161,10 @@ class Plan:
         ]
 
     def _source(self, spec: WeightsSpec) -> Path:
-        return self.ngsim if spec.source == "ngsim" else self.dataset_dir(spec.source)
+        if spec.source != "ngsim":
+            return self.dataset_dir(spec.source)
+        assert self.ngsim is not None, "weights() lists NGSIM weights only with an NGSIM file"
+        return self.ngsim
 
     def _build(self) -> list[Step]:
         quiet = () if self.progress else ("--no-progress",)
@@ -210,7 +213,7 @@ class Plan:
             )
         for spec in self.weights():
             if spec.source == "ngsim":
-                kind, source = "ngsim", self.ngsim
+                kind, source = "ngsim", self._source(spec)
                 plot = self.out / "rmse_ngsim.png" if spec.name == "ngsim" else None
             else:
                 kind, source = "dataset", self.dataset_dir(HELDOUT_SET)

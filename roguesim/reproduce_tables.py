@@ -119,11 +119,11 @@ def render_markdown(results: dict) -> str:
     for name, evaluation in results["evaluations"].items():
         spec = sources.get(name)
         ngsim = spec is not None and spec.source == "ngsim"
-        where = (
-            ("NGSIM held-out recording windows" if spec.split == "window" else "NGSIM held-out vehicles")
-            if ngsim
-            else "synthetic held-out episodes"
-        )
+        where = "synthetic held-out episodes"
+        if spec is not None and ngsim:
+            where = (
+                "NGSIM held-out recording windows" if spec.split == "window" else "NGSIM held-out vehicles"
+            )
         out += [
             f"## Weights {name!r} on {where}",
             "",

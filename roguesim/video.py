@@ -15,6 +15,7 @@ import tempfile
 import threading
 from pathlib import Path
 from types import TracebackType
+from typing import cast
 
 import numpy as np
 
@@ -175,7 +176,7 @@ class VideoWriter:
             if self._error is not None:
                 continue  # keep draining so the producer never blocks on a dead encoder
             try:
-                self._proc.stdin.write(item)  # type: ignore[arg-type]
+                self._proc.stdin.write(cast(bytes, item))  # only frames and _STOP are queued
             except (BrokenPipeError, OSError) as exc:
                 self._error = exc
         try:
