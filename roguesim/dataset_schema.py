@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute
+import pyarrow.compute  # loads the pa.compute namespace used below
 
 from roguesim.errors import RoguesimError
 
