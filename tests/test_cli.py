@@ -31,6 +31,7 @@ def _run(args: list[str], **kwargs) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_a_second_run_on_the_same_output_directory_is_refused(tmp_path):
     out = tmp_path / "data"
     first = start_cli(
@@ -55,6 +56,7 @@ def test_a_second_run_on_the_same_output_directory_is_refused(tmp_path):
     assert not lock.exists()
 
 
+@pytest.mark.slow
 def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
     out = tmp_path / "data"
     out.mkdir()
@@ -64,6 +66,7 @@ def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
     assert not (out / ".roguesim.lock").exists()
 
 
+@pytest.mark.slow
 def test_a_render_to_a_video_another_run_is_writing_is_refused(tmp_path):
     holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
@@ -98,6 +101,7 @@ def _closed(fd: int):  # type: ignore[no-untyped-def]
     return close
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "how", ["stdout-reader-gone", "stderr-reader-gone", "stdout-closed", "stderr-closed"]
 )
@@ -151,6 +155,7 @@ def _stderr_on_a_terminal(args: list[str]) -> tuple[int, str]:
     return proc.wait(timeout=180), shown.decode(errors="replace")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, bar",
     [

@@ -20,6 +20,7 @@ def study() -> dict:
     return run_conflict_study(StudySettings(episodes=1, duration=20.0, seed=0))
 
 
+@pytest.mark.slow
 def test_study_scores_both_predictors_on_the_same_events(study: dict) -> None:
     mnn, cv = study["predictors"]["mnn"], study["predictors"]["cv"]
     assert mnn["events"] == cv["events"]  # the same traffic, the same real conflicts
@@ -37,6 +38,7 @@ def test_study_scores_both_predictors_on_the_same_events(study: dict) -> None:
     assert "mnn" in format_study(study) and "recall@2s" in format_study(study)
 
 
+@pytest.mark.slow
 def test_same_seed_same_study(study: dict) -> None:
     assert run_conflict_study(StudySettings(episodes=1, duration=20.0, seed=0)) == study
 
@@ -78,6 +80,7 @@ def test_bad_flags_are_one_line(flags: list[str], message: str) -> None:
     assert out.stderr.strip() == f"roguesim conflicts: error: {message}"
 
 
+@pytest.mark.slow
 def test_json_output_through_the_cli() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "roguesim", "conflicts", "--episodes", "1", "--duration", "5", "--json"],

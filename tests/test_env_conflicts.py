@@ -20,6 +20,7 @@ def _run_until_warned(env, steps: int = 1200) -> dict:
     pytest.fail("no conflict warning in a whole episode")
 
 
+@pytest.mark.slow
 def test_info_carries_this_steps_warnings_equal_to_a_fresh_computation() -> None:
     env = envs.RogueHighwayEnv(config=SMALL)
     _, info = env.reset(seed=0)

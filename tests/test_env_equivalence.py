@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from roguesim import envs
 
@@ -21,6 +22,7 @@ def _episode(fast: bool, steps: int, seed: int, **config) -> tuple[list, list]:
     return snaps, observations
 
 
+@pytest.mark.slow
 def test_fast_and_stock_trajectories_are_identical_for_400_steps():
     """60 vehicles at the default density (stock highway-env is O(N^2): 100 would take ~30-50 s here):
     positions, speeds, lanes and crash flags bit for bit, through collisions and recycling. The
@@ -54,6 +56,7 @@ def test_fast_and_stock_trajectories_are_identical_for_400_steps():
         assert np.array_equal(a, b), t  # the pandas-free Kinematics observation
 
 
+@pytest.mark.slow
 def test_fast_and_stock_agree_with_a_driven_ego():
     """MDPVehicle ego with lane and speed actions; the observation path follows it."""
     config = {

@@ -87,6 +87,7 @@ def test_vehicle_classes_are_named_module_level_classes_that_pickle_by_name():
             assert cls.__name__.startswith("Fast") == fast
 
 
+@pytest.mark.slow
 def test_spawned_async_vector_env_with_the_module_prefixed_id(tmp_path):
     """A fresh process that never imports roguesim itself: gymnasium imports roguesim.envs."""
     script = tmp_path / "vec.py"

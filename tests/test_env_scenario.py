@@ -56,6 +56,7 @@ def test_check_env_passes():
     check_env(make().unwrapped, skip_render_check=True)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine, fast", [("arrays", True), ("objects", True), ("objects", False)])
 def test_reset_with_seed_is_deterministic(engine, fast):
     def run(seed):

@@ -109,6 +109,7 @@ def _check_only_complete_episodes(out: Path, allow_hidden: bool) -> int:
     return len(listed)
 
 
+@pytest.mark.slow
 def test_sigint_then_resume(tmp_path, reference):
     out = tmp_path / "out"
     # As under `pytest &`: this process ignores SIGINT and children inherit that unless told otherwise.
@@ -129,6 +130,7 @@ def test_sigint_then_resume(tmp_path, reference):
     assert _files(out) == reference
 
 
+@pytest.mark.slow
 def test_sigint_with_workers_stops_them(tmp_path, reference):
     out = tmp_path / "out"
     proc = _start(out, workers=2)
@@ -163,6 +165,7 @@ def test_sigint_with_workers_stops_them(tmp_path, reference):
     assert _files(out) == reference
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume(tmp_path, reference):
     out = tmp_path / "out"
     proc = _start(out, workers=2)
@@ -180,6 +183,7 @@ def test_sigkill_then_resume(tmp_path, reference):
     assert _files(out) == reference
 
 
+@pytest.mark.slow
 def test_manifest_is_the_first_file(tmp_path):
     out = tmp_path / "out"
     proc = _start(out, workers=1)

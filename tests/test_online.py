@@ -114,6 +114,7 @@ def test_finer_weights_feed_sub_differences() -> None:
     np.testing.assert_allclose(preds[-1].positions[0], offline[1::2], atol=1e-9)
 
 
+@pytest.mark.slow
 def test_straight_constant_speed_rogue_within_the_weights_own_evaluation() -> None:
     """A rogue on a straight constant-speed path in the env: live RMSE <= the weights' held-out RMSE."""
     if not NGSIM_CSV.is_file():
@@ -234,6 +235,7 @@ def test_recycled_vehicle_gets_a_fresh_state() -> None:
     assert pred.capacity == 8 and pred.tracked == 1
 
 
+@pytest.mark.slow
 def test_memory_is_bounded_over_a_long_run() -> None:
     """Ten simulated minutes of 6 vehicles, one replaced every 30 s: the arrays never grow."""
     pred = OnlinePredictor(cv_params(), 0.05)
@@ -467,6 +469,7 @@ def test_compiled_step_equals_the_numpy_reference_bit_for_bit(
         assert _same_bits(getattr(fast, name), getattr(ref, name)), name
 
 
+@pytest.mark.slow
 def test_env_predictions_and_warnings_equal_across_backends() -> None:
     """The default scenario stepped with prediction.backend "numba" and "numpy": the same infos."""
     infos = []

@@ -8,6 +8,8 @@ import textwrap
 from importlib.metadata import metadata, version
 from pathlib import Path
 
+import pytest
+
 import roguesim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,6 +45,7 @@ def test_no_top_level_envs_or_predictor_is_installed() -> None:
     assert importlib.util.find_spec("roguesim.envs.rogue_highway") is not None
 
 
+@pytest.mark.slow
 def test_works_beside_a_user_folder_named_envs(tmp_path: Path) -> None:
     """A project with its own `envs/` and `predictor/` (common in RL code) keeps both working."""
     for name in ("envs", "predictor"):

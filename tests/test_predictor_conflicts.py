@@ -118,6 +118,7 @@ def test_score_warnings_recall_lead_and_false_alarms() -> None:
     assert none["false_alarms_per_min"] == 0.0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(8))
 def test_compiled_loop_agrees_with_the_reference_on_busy_random_scenes(seed: int) -> None:
     rng = np.random.default_rng(seed)
@@ -171,6 +172,7 @@ def _live_scene(rng: np.random.Generator, m: int, n: int, K: int) -> tuple:
     return looks, use, own, pos, vel, heads, dims, times
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(6))
 def test_lookahead_conflicts_compiled_equals_the_references_bit_for_bit(seed: int) -> None:
     """The live search == path_headings + first_conflicts_with_cv, NumPy reference and compiled loop

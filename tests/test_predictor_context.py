@@ -46,6 +46,7 @@ def test_track_speeds_and_unknown_names():
         frame_context([0.0], [0], [1.0], names=("gap",))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("seed", range(4))
 def test_compiled_context_equals_numpy_bit_for_bit(seed: int) -> None:
     """backend "numba" == the NumPy reference to the bit: frames on both sides of NumPy's 8-wide and

@@ -1,6 +1,7 @@
 """Choosing context inputs by cross-validation grouped by episode (or recording window)."""
 
 import numpy as np
+import pytest
 
 from roguesim.predictor import Track
 from roguesim.predictor.selection import fold_groups, select_context
@@ -31,6 +32,7 @@ def tracks_where_lead_dv_matters(n_episodes=4, per_episode=5, length=120, dt=0.1
     return out
 
 
+@pytest.mark.slow
 def test_folds_are_episodes_and_the_informative_input_is_chosen():
     tracks = tracks_where_lead_dv_matters()
     groups = fold_groups(tracks)

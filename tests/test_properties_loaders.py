@@ -11,6 +11,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import pytest
 from conftest import NGSIM_HEADER
 from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
@@ -233,6 +234,7 @@ any_array = st.one_of(
 )
 
 
+@pytest.mark.slow
 @FUZZ
 @given(
     changes=st.dictionaries(
@@ -302,6 +304,7 @@ def _dataset(directory: Path) -> dict:
     return json.loads(dataset.metadata_path(directory, 0).read_text())
 
 
+@pytest.mark.slow
 @FUZZ
 @given(
     changes=st.dictionaries(
@@ -369,6 +372,7 @@ def test_generate_settings_accept_only_bounded_numbers(name, value):
         assert settings_.steps * (settings_.rogues + settings_.normals + 1) <= 3600 * 1000 * 2001
 
 
+@pytest.mark.slow
 @settings(max_examples=12, deadline=None)
 @given(
     flag=st.sampled_from(["--episodes", "--duration", "--seed", "--rogues", "--workers"]),

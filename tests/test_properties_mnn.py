@@ -4,6 +4,7 @@ coefficients stay in [0, 1] through forward steps, roll-outs, learning updates a
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
@@ -51,6 +52,7 @@ def differences(n_vehicles: int, steps: int) -> st.SearchStrategy:
     return hnp.arrays(np.float64, (steps, n_vehicles, 2), elements=st.floats(-5.0, 5.0))
 
 
+@pytest.mark.slow
 @PROPS
 @given(params=networks(), data=st.data())
 def test_forward_steps_and_rollouts_stay_finite(params, data):
@@ -86,6 +88,7 @@ def _check_learned(arrays: list[np.ndarray]) -> None:
 
 @PROPS
 # The numba kernel is compiled once per hidden size (seconds each): the sizes other tests use.
+@pytest.mark.slow
 @given(
     params=networks(hidden=st.sampled_from([2, 6])),
     x=hnp.arrays(np.float64, (30, 2), elements=st.floats(-5.0, 5.0)),
@@ -178,6 +181,7 @@ def test_training_returns_valid_finite_weights(tracks, hidden, normalise, eta, e
     assert np.all(np.isfinite(mnn_forecast(params, history, 50)))
 
 
+@pytest.mark.slow
 @settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     tracks=track_sets(), eta=st.floats(1e-4, 1e3), init_scale=st.floats(0.1, 5.0), factor=st.floats(1.0, 1e4)
@@ -199,6 +203,7 @@ def test_training_at_any_rate_never_returns_broken_weights(tracks, eta, init_sca
         _check_learned(_arrays(params))
 
 
+@pytest.mark.slow
 @PROPS
 @given(params=networks(), data=st.data())
 def test_online_predictor_reports_finite_lookaheads(params, data):

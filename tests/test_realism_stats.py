@@ -59,6 +59,7 @@ def test_text_report_has_every_section(dataset, capsys):
         assert section in text, section
 
 
+@pytest.mark.slow
 def test_simulated_episodes_with_a_plot(tmp_path, capsys):
     plot = tmp_path / "realism.png"
     rep = _json(capsys, ["--episodes", "1", "--duration", "6", "--seed", "3", "--plot", str(plot)])

@@ -17,6 +17,7 @@ from roguesim.stopping_test import stopping_margins
 from roguesim.traffic_stats import simulate
 
 
+@pytest.mark.slow
 def test_every_class_pair_stops_at_least_1_m_short_of_a_standing_vehicle():
     margins = stopping_margins((20.0, 25.0, 30.0))
     assert len(margins) >= 6 * 6 * 2  # heavy classes are limited to 25 m/s
@@ -53,6 +54,7 @@ def test_start_up_placement_keeps_right_with_headways_of_at_least_1_s(seed):
     assert counts[0] < counts[3]  # more traffic on the right
 
 
+@pytest.mark.slow
 def test_a_default_episode_flows_without_crashes_and_with_human_figures():
     traj, extra = simulate(2, seed=7, duration=30.0)
     rep = report(traj)
@@ -68,6 +70,7 @@ def test_a_default_episode_flows_without_crashes_and_with_human_figures():
     assert 3.0 <= rep["lane_changes"]["normal_duration_median"] <= 8.0
 
 
+@pytest.mark.slow
 def test_rogue_behaviours_show_their_signatures():
     traj, extra = simulate(2, seed=100, duration=60.0)
     rep = report(traj)

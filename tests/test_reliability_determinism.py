@@ -84,6 +84,7 @@ def _finish(proc: subprocess.Popen) -> None:
     assert proc.returncode == 0, err
 
 
+@pytest.mark.slow
 def test_rendered_videos_decode_to_identical_frames(tmp_path):
     """The whole path, simulation to encoder, twice in separate processes with one seed."""
     args = ("--seconds", "1", "--size", "320x96", "--zoom", "3", "--weights", WEIGHTS, "--no-progress")
@@ -127,6 +128,7 @@ def test_same_seed_trains_identical_weights(backend):
     assert not np.array_equal(a.W_i, c.W_i)  # another seed: other initial weights and order
 
 
+@pytest.mark.slow
 def test_train_command_twice_gives_identical_weights(tmp_path):
     """Two `roguesim train` processes with one seed write the same arrays and settings; the files
     differ only in the recorded training time."""

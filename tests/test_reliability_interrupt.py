@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from conftest import start_cli
 
 from roguesim import dataset
@@ -58,6 +59,7 @@ def _run_until(out: Path, episodes: int, sig: int, resume: bool) -> int:
     return proc.returncode
 
 
+@pytest.mark.slow
 def test_sigterm_then_killed_resume_then_resume_equals_uninterrupted(tmp_path):
     reference = tmp_path / "reference"
     generate_dataset(reference, SETTINGS, progress=False)

@@ -12,6 +12,7 @@ import pytest
 from roguesim import envs
 
 
+@pytest.mark.slow
 def test_traffic_still_flows_after_two_and_a_half_minutes():
     """Seed 3 at the default density: without wreck clearing, by 2 min every lane near the ego was
     blocked by crashed cars that never left (the ego, stuck behind them, kept them in the stretch)."""

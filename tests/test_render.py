@@ -329,6 +329,7 @@ def test_env_rgb_array_frames_carry_the_look_aheads_at_the_policy_fps(monkeypatc
     assert (with_pred != without).any(-1).mean() < 0.05
 
 
+@pytest.mark.slow
 def test_record_video_records_the_look_aheads(tmp_path, monkeypatch):
     import gymnasium as gym
     import imageio.v3 as iio

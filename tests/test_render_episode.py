@@ -70,6 +70,7 @@ def overlay_spots(seed: int, frames: int) -> list[tuple[int, int, int]]:
     return spots
 
 
+@pytest.mark.slow
 def test_render_cli_headless_under_dummy_driver(tmp_path):
     out = tmp_path / "clip.mp4"
     proc = subprocess.run(
@@ -138,6 +139,7 @@ def test_camera_follows_a_rogue_vehicle(tmp_path):
         assert (np.abs(column - color).sum(-1) < 60).sum() > 5
 
 
+@pytest.mark.slow
 def test_default_view_keeps_the_followed_rogue_and_its_whole_look_ahead_in_the_frame(tmp_path):
     env = clip_env(SEED, 5.0, WEIGHTS)
     recorded = list(env_frames(env, 90))
@@ -187,6 +189,7 @@ def test_a_look_ahead_that_does_not_fit_is_warned_about(tmp_path, capsys):
     assert "in 10 of 10 frames" in err[0] and "--zoom 5.5, --size 320x80" in err[0]
 
 
+@pytest.mark.slow
 def test_clip_can_start_once_the_predictor_is_warm(tmp_path):
     kw = dict(seconds=0.5, seed=SEED, size=SIZE, scaling=ZOOM, weights=WEIGHTS)
     cold = render_video(tmp_path / "cold.mp4", **kw)
@@ -198,6 +201,7 @@ def test_clip_can_start_once_the_predictor_is_warm(tmp_path):
     assert greenish(first_warm).sum() > greenish(first_cold).sum() + 100
 
 
+@pytest.mark.slow
 def test_live_mode_draws_the_actual_past(tmp_path):
     out = tmp_path / "live.mp4"
     result = render_video(
@@ -294,6 +298,7 @@ def test_bad_extension_is_rejected(tmp_path, capsys):
     assert ".avi" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_demo_with_no_arguments_writes_videos_demo_mp4(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "roguesim", "demo", "--no-progress"],
@@ -353,6 +358,7 @@ def test_recorded_look_aheads_equal_the_live_ones(recorded):
     assert with_lookahead >= 40  # from 3 s in, every rogue car has a look-ahead
 
 
+@pytest.mark.slow
 def test_render_a_recorded_episode_from_the_command_line(recorded, tmp_path):
     from roguesim import dataset
     from roguesim.envs.online import OnlinePredictor, load_prediction_weights

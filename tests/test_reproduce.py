@@ -5,6 +5,7 @@ import shutil
 
 import numpy as np
 import pytest
+from conftest import write_dataset
 
 from roguesim import reproduce as rp
 from roguesim.cli import main
@@ -49,6 +50,7 @@ def quick_run(tmp_path_factory):
     return out, ngsim, results, lines
 
 
+@pytest.mark.slow
 def test_quick_chain_writes_every_table_figure_and_weights(quick_run):
     out, _, results, lines = quick_run
     specs = [w for w in rp.WEIGHTS if w.split != "window"]  # --quick: no recording-window split
@@ -75,6 +77,7 @@ def test_quick_chain_writes_every_table_figure_and_weights(quick_run):
     assert results["comparison"] == {}  # quick weights are not compared with the packaged ones
 
 
+@pytest.mark.slow
 def test_quick_chain_reports_progress_and_total_time(quick_run):
     _, _, results, lines = quick_run
     numbered = [line for line in lines if line.startswith("[")]
@@ -85,6 +88,7 @@ def test_quick_chain_reports_progress_and_total_time(quick_run):
     assert len(results["steps"]) == total - 1  # every command and online check, timed
 
 
+@pytest.mark.slow
 def test_heldout_seeds_are_disjoint_and_an_overlap_is_refused(quick_run, tmp_path):
     out, _, results, _ = quick_run
     seeds = results["seeds"]
@@ -96,9 +100,10 @@ def test_heldout_seeds_are_disjoint_and_an_overlap_is_refused(quick_run, tmp_pat
         rp.check_disjoint_seeds(plan)
 
 
-def test_evaluate_defaults_to_packaged_synthetic_and_short_names_work(quick_run, capsys):
-    out, ngsim, _, _ = quick_run
-    assert main(["evaluate", "--data", str(out / "data" / "heldout"), "--json"]) == 0
+def test_evaluate_defaults_to_packaged_synthetic_and_short_names_work(tmp_path, capsys):
+    heldout = write_dataset(tmp_path / "heldout", frames=200)  # 20 Hz, 10 s rogue tracks
+    ngsim = _mini_ngsim(tmp_path / "mini-ngsim.csv")
+    assert main(["evaluate", "--data", str(heldout), "--json"]) == 0
     got = json.loads(capsys.readouterr().out)
     assert got["weights"] == "synthetic" and got["dt"] == pytest.approx(0.05)
     assert main(["evaluate", "--ngsim", str(ngsim), "--weights", "ngsim", "--json"]) == 0

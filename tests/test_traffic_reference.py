@@ -637,6 +637,7 @@ def test_ties_in_x(scenes: dict[str, Scene]) -> None:
 # ----- many ticks ----------------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["cutin", "tailgating_heavy"])
 def test_engines_stay_together_for_100_ticks(scenes: dict[str, Scene], name: str) -> None:
     scene = scenes[name]
