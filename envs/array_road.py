@@ -68,9 +68,9 @@ class ArrayRoad(Road):
     """
 
     def __init__(self, *args: Any, geometry: RoadGeometry, rogue_color: tuple, **kwargs: Any) -> None:
-        self.traffic = TrafficArrays()
+        self.traffic: TrafficArrays = TrafficArrays()
         self.geometry = geometry
-        self.rogue_color = rogue_color
+        self.rogue_color: tuple = rogue_color
         self.rngs: dict[int, np.random.Generator] = {}  # row -> the cut-in rogue's own stream
         self.objects_vehicles: list[Vehicle] = []
         self.object_rows: dict[int, int] = {}  # id(object) -> its row

@@ -81,7 +81,7 @@ class RogueHighwayEnv(HighwayEnv):
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         # AbstractEnv.__init__ calls reset(), so everything reset() reads must exist before it.
-        self.online_predictor = None
+        self.online_predictor: OnlinePredictor | None = None
         # This step's conflict warnings as arrays (info["conflicts"] holds them as records).
         self.conflicts: dict = no_warnings()
         self.collisions: list[dict] = []

@@ -76,6 +76,7 @@ def test_close_twice_and_step_after_reset_again():
     env.step(1)
 
 
+@pytest.mark.slow
 def test_spawned_async_vector_env_with_the_module_prefixed_id(tmp_path):
     """A fresh process that never imports roguesim itself: gymnasium imports roguesim.envs."""
     script = tmp_path / "vec.py"

@@ -55,6 +55,7 @@ def test_check_env_passes():
     check_env(make().unwrapped, skip_render_check=True)
 
 
+@pytest.mark.slow
 def test_reset_with_seed_is_deterministic():
     def run(seed):
         env = make(ego_autopilot=True)

@@ -109,6 +109,7 @@ def _check_only_complete_episodes(out: Path, allow_hidden: bool) -> int:
     return len(listed)
 
 
+@pytest.mark.slow
 def test_sigint_then_resume(tmp_path, reference):
     out = tmp_path / "out"
     # As under `pytest &`: this process ignores SIGINT and children inherit that unless told otherwise.
@@ -129,6 +130,7 @@ def test_sigint_then_resume(tmp_path, reference):
     assert _files(out) == reference
 
 
+@pytest.mark.slow
 def test_sigint_with_workers_stops_them(tmp_path, reference):
     out = tmp_path / "out"
     proc = _start(out, workers=2)
@@ -163,6 +165,7 @@ def test_sigint_with_workers_stops_them(tmp_path, reference):
     assert _files(out) == reference
 
 
+@pytest.mark.slow
 def test_sigkill_then_resume(tmp_path, reference):
     out = tmp_path / "out"
     proc = _start(out, workers=2)
@@ -180,6 +183,7 @@ def test_sigkill_then_resume(tmp_path, reference):
     assert _files(out) == reference
 
 
+@pytest.mark.slow
 def test_manifest_is_the_first_file(tmp_path):
     out = tmp_path / "out"
     proc = _start(out, workers=1)
@@ -195,7 +199,7 @@ def test_manifest_is_the_first_file(tmp_path):
 def test_an_interrupt_anywhere_in_an_episode_write_leaves_it_whole_or_absent(tmp_path, monkeypatch, fail_at):
     """Ctrl-C landing at each point of writing one episode (data rename, metadata rename, the
     directory sync after it): never metadata without its data file, never data without metadata."""
-    import roguesim.predictor.atomic as atomic
+    import roguesim.predictor.atomic_files as atomic
 
     table = dataset.synthetic_table(frames=10)
     episode = dataset.encode_episode(0, table, {"seed": 1, "dt": 0.05}, "parquet")
