@@ -3,13 +3,28 @@
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import os
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 
 from roguesim.errors import RoguesimError
-from roguesim.predictor.atomic_files import process_alive, temporary_path
+
+
+def _pid_in(fd: int) -> int:
+    """The pid a lock file holds (0 when it holds none yet)."""
+    try:
+        return int(os.pread(fd, 32, 0).decode("ascii").strip() or "0")
+    except (OSError, ValueError):
+        return 0
+
+
+def _same_inode(fd: int, path: Path) -> bool:
+    try:
+        return os.fstat(fd).st_ino == os.stat(path).st_ino
+    except FileNotFoundError:
+        return False
 
 
 def _same(a: Path, b: Path) -> bool:
@@ -77,8 +92,10 @@ def check_output_directory(
 class OutputLock:
     """Held while a run writes `target` (a file, or a directory): a second run is refused at once.
 
-    The lock is a hidden file holding the writer's pid (`.NAME.lock` beside a file, `.roguesim.lock`
-    inside a directory), created exclusively; one left by a killed run (its pid gone) is taken over.
+    The lock is an advisory `flock` on a hidden file (`.NAME.lock` beside a file, `.roguesim.lock`
+    inside a directory) that also holds the writer's pid for the message. The operating system
+    drops the lock when its process ends, however it ends, so a killed run never leaves a lock
+    behind that a later run must judge (a pid alone can be reused, or be 1 in every container).
     """
 
     def __init__(self, target: str | os.PathLike[str], directory: bool = False) -> None:
@@ -88,46 +105,53 @@ class OutputLock:
             if directory
             else self.target.with_name(f".{self.target.name}.lock")
         )
-        self._held = False
+        self._fd: int | None = None
 
     def acquire(self) -> None:
         """Take the lock, or raise RoguesimError naming the run that holds it."""
+        if self._fd is not None:
+            raise RoguesimError(f"{self.target}: already being written by this process")
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        # The pid is written first and the lock linked into place whole, so another run never
-        # reads a lock file that exists but is still empty.
-        tmp = temporary_path(self.path)
-        tmp.write_text(f"{os.getpid()}\n", encoding="ascii")
-        try:
-            for _ in range(3):
-                try:
-                    os.link(tmp, self.path)
-                except FileExistsError:
-                    try:
-                        pid = int(self.path.read_text(encoding="ascii").strip() or "0")
-                    except (OSError, ValueError):
-                        pid = 0
-                    if pid == os.getpid():
-                        raise RoguesimError(f"{self.target}: already being written by this process") from None
-                    if pid > 0 and process_alive(pid):
-                        raise RoguesimError(
-                            f"{self.target}: another roguesim run (pid {pid}) is writing it; wait for it "
-                            f"to finish or choose another output"
-                        ) from None
-                    with contextlib.suppress(FileNotFoundError):
-                        self.path.unlink()  # left by a run that was killed
-                    continue
-                self._held = True
+        for _ in range(10):
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o600)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = _pid_in(fd)
+                os.close(fd)
+                raise RoguesimError(self._held_message(holder)) from None
+            except OSError as exc:
+                os.close(fd)
+                raise RoguesimError(
+                    f"{self.target}: cannot lock {self.path} ({exc.strerror or exc}); "
+                    "its file system may not support locks: choose an output on a local disk"
+                ) from None
+            # A holder that finished unlinks the file while still holding it; a lock taken on that
+            # unlinked file guards nothing, so it is taken again on the file now at the path.
+            if _same_inode(fd, self.path):
+                os.ftruncate(fd, 0)
+                os.write(fd, f"{os.getpid()}\n".encode("ascii"))
+                self._fd = fd
                 return
-        finally:
-            tmp.unlink(missing_ok=True)
+            os.close(fd)
         raise RoguesimError(f"{self.target}: cannot take the output lock {self.path}")
+
+    def _held_message(self, pid: int) -> str:
+        if pid == os.getpid():
+            return f"{self.target}: already being written by this process"
+        who = f"another roguesim run (pid {pid})" if pid > 0 else "another roguesim run"
+        return (
+            f"{self.target}: {who} is writing it; wait for it to finish or choose another output "
+            f"(the lock {self.path} is released when that run ends, even if it is killed)"
+        )
 
     def release(self) -> None:
         """Drop the lock (idempotent)."""
-        if self._held:
-            self._held = False
+        if self._fd is not None:
+            fd, self._fd = self._fd, None
             with contextlib.suppress(FileNotFoundError):
-                self.path.unlink()
+                self.path.unlink()  # while still held, so no other run locks a file about to vanish
+            os.close(fd)
 
     def __enter__(self) -> OutputLock:
         self.acquire()

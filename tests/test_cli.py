@@ -66,11 +66,20 @@ def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
     assert not (out / ".roguesim.lock").exists()
 
 
+# A process that takes the output lock of argv[1] the way a command does, and keeps it.
+HOLD_LOCK = (
+    "import sys, time; from roguesim.outputs import OutputLock; OutputLock(sys.argv[1]).acquire(); "
+    "print('held', flush=True); time.sleep(60)"
+)
+
+
 @pytest.mark.slow
 def test_a_render_to_a_video_another_run_is_writing_is_refused(tmp_path):
-    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_LOCK, str(tmp_path / "clip.mp4")], stdout=subprocess.PIPE
+    )
     try:
-        (tmp_path / ".clip.mp4.lock").write_text(f"{holder.pid}\n")
+        assert holder.stdout is not None and holder.stdout.readline() == b"held\n"
         proc = _run(
             ["render", "--out", str(tmp_path / "clip.mp4"), "--seconds", "0.5", "--size", "320x80"],
             capture_output=True,
