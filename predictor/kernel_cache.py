@@ -175,6 +175,13 @@ def _chosen_dir() -> str:
     problem = private_dir(root)
     target = root / "numba" / kernel_digest()
     if problem is None:
+        if not target.is_dir():
+            # The kernels of this install compile now, for a minute: say so at once, not after.
+            sys.stderr.write(
+                "roguesim: compiling the numba kernels (first run of this install only, about a "
+                "minute; `roguesim warmup` does it ahead of time)\n"
+            )
+            sys.stderr.flush()
         target.mkdir(parents=True, exist_ok=True)
         removed = drop_damaged(target)
         if removed:

@@ -14,7 +14,17 @@ from roguesim import __version__
 # Each module in roguesim.commands defines `add_parser(subparsers)`, which registers its
 # sub-command with `set_defaults(func=run)`. Modules keep heavy imports (highway-env, pygame)
 # inside `run` so `roguesim --help` and `roguesim train` stay fast.
-COMMAND_MODULES = ("demo", "generate", "train", "evaluate", "render", "reproduce", "stats", "conflicts")
+COMMAND_MODULES = (
+    "demo",
+    "generate",
+    "train",
+    "evaluate",
+    "render",
+    "reproduce",
+    "stats",
+    "conflicts",
+    "warmup",
+)
 
 
 def _one_line(text: str) -> str:

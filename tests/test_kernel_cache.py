@@ -8,6 +8,7 @@ import stat
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import pytest
 
@@ -118,6 +119,7 @@ def test_a_garbled_cache_recompiles_with_one_warning_and_a_foreign_one_is_not_us
     env.pop("NUMBA_CACHE_DIR", None)
     first = _run(script, env)
     assert "result 42" in first.stdout, first.stderr
+    assert first.stderr.startswith("roguesim: compiling the numba kernels (first run of this install only")
     data = sorted(root.rglob("*add_one*.nbc"))
     assert data, "the kernel was not cached under ROGUESIM_CACHE_DIR"
     for path in data:
@@ -128,9 +130,22 @@ def test_a_garbled_cache_recompiles_with_one_warning_and_a_foreign_one_is_not_us
     assert "damaged file(s) removed, compiling again" in second.stderr
     third = _run(script, env)
     assert "result 42" in third.stdout and "damaged" not in third.stderr
+    assert "compiling the numba kernels" not in second.stderr + third.stderr
 
     root.chmod(0o777)  # now anyone could plant files there: not loaded from any more
     fourth = _run(script, env)
     assert "result 42" in fourth.stdout, fourth.stderr
     assert f"kernel cache not used ({root} is writable by other users)" in fourth.stderr
     assert f"cache {root}" not in fourth.stdout
+
+
+@pytest.mark.slow
+def test_warmup_fills_the_kernel_cache_and_says_where(capsys):
+    from roguesim.cli import main
+
+    assert main(["warmup"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("kernels ready in ") and "(cached in " in out
+    cache = out.split("(cached in ", 1)[1].rstrip().rstrip(")")
+    names = {p.name.split(".")[0] for p in Path(cache).rglob("*.nbi")}
+    assert {"traffic_kernels", "collision_kernels", "online_kernels", "conflict_warnings"} <= names
