@@ -11,7 +11,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from roguesim.dataset_schema import FORMAT_VERSION, FORMATS, METADATA_PREFIX, METADATA_SUFFIX
+from roguesim.dataset_schema import FORMAT_VERSION, FORMATS, METADATA_PREFIX, METADATA_SUFFIX, data_path
 from roguesim.errors import RoguesimError
 
 _STEM_RE = re.compile(r"^_episode_(\d{6,})$")
@@ -160,9 +160,17 @@ def list_episodes(directory: str | os.PathLike[str]) -> list[EpisodeInfo]:
             raise RoguesimError(
                 f"{meta_file}: key 'episode' is {meta['episode']}, but the file name says {index}"
             )
-        data_file = directory / str(meta["data_file"])
+        # Each episode owns exactly its own file: a name edited to point elsewhere (outside the
+        # dataset, or at another episode's data, which would then be read twice) is refused.
+        expected = data_path(directory, index, meta["data_format"])
+        if meta["data_file"] != expected.name:
+            raise RoguesimError(
+                f"{meta_file}: key 'data_file' is {meta['data_file']!r}, but episode {index}'s data file "
+                f"is {expected.name!r}"
+            )
+        data_file = expected
         try:
-            found = data_file.parent == directory and data_file.is_file()
+            found = data_file.is_file()
         except OSError:  # a name the file system refuses (too long): no such file either
             found = False
         if not found:

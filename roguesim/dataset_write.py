@@ -282,6 +282,8 @@ def episode_is_complete(directory: str | os.PathLike[str], index: int, fmt: str)
     if not isinstance(meta, dict) or meta.get("data_format") != fmt:
         return False
     data_file = data_path(directory, index, fmt)
+    if meta.get("data_file") != data_file.name:  # edited to point elsewhere: not this episode's data
+        return False
     try:
         return data_file.stat().st_size == meta.get("data_bytes")
     except OSError:

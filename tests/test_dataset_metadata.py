@@ -144,3 +144,22 @@ def test_unknown_format_and_columns():
 
 
 # ROGUESIM_FUZZ_EXAMPLES=N runs the two reader fuzz tests below with N examples each (default 60).
+
+
+@pytest.mark.parametrize("name", ["episode_000000.parquet", "../outside.parquet", "/tmp/elsewhere.parquet"])
+def test_metadata_pointing_at_another_file_is_refused_and_not_complete(tmp_path, name):
+    """An edited data_file never makes an episode count: not another episode's file (read twice),
+    not a file outside the dataset; `generate --resume` does the episode again."""
+    _write(tmp_path, 0)
+    _write(tmp_path, 1)
+    meta_file = dataset.metadata_path(tmp_path, 1)
+    meta = json.loads(meta_file.read_text())
+    meta["data_file"] = name
+    meta_file.write_text(json.dumps(meta))
+    with pytest.raises(RoguesimError) as err:
+        dataset.list_episodes(tmp_path)
+    assert _one_line(err) == (
+        f"{meta_file}: key 'data_file' is {name!r}, but episode 1's data file is 'episode_000001.parquet'"
+    )
+    assert dataset.episode_is_complete(tmp_path, 0, "parquet")
+    assert not dataset.episode_is_complete(tmp_path, 1, "parquet")
