@@ -9,6 +9,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from roguesim.envs.errors import ConfigError
 
 
@@ -51,6 +53,11 @@ RETIRED_KEYS: dict[str, str] = {
 
 # Longest vehicle plus clearance: the road length one vehicle needs in a lane at spawn time.
 SLOT_LENGTH = max(c.length for c in VEHICLE_CLASSES.values()) + 2.0  # [m]
+# Bounds far above any real road (the widest motorways have about 13 lanes a direction) but below
+# sizes at which a reset would run for minutes or run out of memory.
+MAX_LANES = 32
+MAX_VEHICLES = 1_000_000
+MAX_TRAFFIC_LENGTH = 1_000_000.0  # [m]
 
 
 def default_rogue_config() -> dict:
@@ -126,7 +133,8 @@ def _unknown(key: str, known: list[str]) -> None:
 
 
 def _number(key: str, value: Any) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    # NumPy scalars are numbers too (a value read from an array, a sweep's np.linspace).
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
         _fail(key, value, "expected a number")
     if not math.isfinite(value):  # NaN passes every comparison below; inf overflows the road
         _fail(key, value, "expected a finite number")
@@ -149,11 +157,25 @@ def _range(key: str, value: Any, low: float, high: float | None = None) -> tuple
     return lo, hi
 
 
-def _positive_int(key: str, value: Any, allow_zero: bool) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
+def _positive_int(key: str, value: Any, allow_zero: bool, high: int) -> int:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         _fail(key, value, "expected an integer")
     if value < 0 or (value == 0 and not allow_zero):
         _fail(key, value, "must be positive" if not allow_zero else "must be >= 0")
+    if value > high:  # beyond it a reset would run for minutes or exhaust memory
+        _fail(key, value, f"must be at most {high}")
+    return int(value)
+
+
+def plain(value: Any) -> Any:
+    """`value` with NumPy scalars turned into Python ones, through dicts, lists and tuples (so a
+    config holding np.float64 values validates, compares and writes to JSON like any other)."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, Mapping):
+        return {k: plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(plain(v) for v in value)
     return value
 
 
@@ -185,20 +207,11 @@ def check_keys(config: Mapping, known: Mapping) -> None:
 
 def validate(config: Mapping) -> None:
     """Check the scenario keys of a full config; raise ConfigError with one line naming the key."""
-    lanes = _positive_int("lanes_count", config["lanes_count"], allow_zero=False)
-    normal = _positive_int("normal_vehicles_count", config["normal_vehicles_count"], allow_zero=True)
-    rogue = _positive_int("rogue_vehicles_count", config["rogue_vehicles_count"], allow_zero=True)
-    if normal + rogue == 0:
-        _fail("normal_vehicles_count", normal, "the scenario needs at least one vehicle besides the ego")
-    if _number("duration", config["duration"]) <= 0:
-        _fail("duration", config["duration"], "must be positive")
-    sim = _positive_int("simulation_frequency", config["simulation_frequency"], allow_zero=False)
-    pol = _positive_int("policy_frequency", config["policy_frequency"], allow_zero=False)
-    if sim % pol:
-        _fail("policy_frequency", pol, f"must divide simulation_frequency ({sim}) exactly")
+    lanes, normal, rogue = _validate_counts(config)
+    _validate_timing(config)
     ego_lane = config.get("initial_lane_id")
     if ego_lane is not None and (
-        isinstance(ego_lane, bool) or not isinstance(ego_lane, int) or not 0 <= ego_lane < lanes
+        isinstance(ego_lane, bool) or not isinstance(ego_lane, (int, np.integer)) or not 0 <= ego_lane < lanes
     ):
         _fail("initial_lane_id", ego_lane, f"expected None or a lane id in [0, {lanes - 1}]")
     if config.get("controlled_vehicles", 1) != 1:
@@ -208,21 +221,7 @@ def validate(config: Mapping) -> None:
     for key in ("ego_autopilot", "terminate_on_ego_crash"):
         if not isinstance(config[key], bool):
             _fail(key, config[key], "expected true or false")
-    if _number("speed_limit", config["speed_limit"]) <= 0:
-        _fail("speed_limit", config["speed_limit"], "must be positive")
-    length = _number("traffic_length", config["traffic_length"])
-    if length <= 0:
-        _fail("traffic_length", length, "must be positive")
-    if _number("recycle_margin", config["recycle_margin"]) < 0:
-        _fail("recycle_margin", config["recycle_margin"], "must be >= 0")
-    if (
-        config["wreck_clear_time"] is not None
-        and _number("wreck_clear_time", config["wreck_clear_time"]) <= 0
-    ):
-        _fail("wreck_clear_time", config["wreck_clear_time"], "must be positive (or None: never)")
-    margin = config["conflict_margin"]
-    if margin is not None and not 0 <= _number("conflict_margin", margin) <= 10:
-        _fail("conflict_margin", margin, "expected a gap in [0, 10] metres (or None: no warnings)")
+    length = _validate_road(config)
     capacity = lanes * int(length // SLOT_LENGTH)
     if normal + rogue + 1 > capacity:
         key = "rogue_vehicles_count" if rogue > capacity - 1 else "normal_vehicles_count"
@@ -233,6 +232,50 @@ def validate(config: Mapping) -> None:
         )
     _validate_mix(config["vehicle_mix"])
     _validate_rogue(config["rogue"], rogue)
+
+
+def _validate_counts(config: Mapping) -> tuple[int, int, int]:
+    """Lanes, normal and rogue vehicles: (lanes, normal, rogue)."""
+    lanes = _positive_int("lanes_count", config["lanes_count"], allow_zero=False, high=MAX_LANES)
+    normal = _positive_int(
+        "normal_vehicles_count", config["normal_vehicles_count"], allow_zero=True, high=MAX_VEHICLES
+    )
+    rogue = _positive_int(
+        "rogue_vehicles_count", config["rogue_vehicles_count"], allow_zero=True, high=MAX_VEHICLES
+    )
+    if normal + rogue == 0:
+        _fail("normal_vehicles_count", normal, "the scenario needs at least one vehicle besides the ego")
+    return lanes, normal, rogue
+
+
+def _validate_timing(config: Mapping) -> None:
+    """Episode length and the two frequencies."""
+    if _number("duration", config["duration"]) <= 0:
+        _fail("duration", config["duration"], "must be positive")
+    sim = _positive_int("simulation_frequency", config["simulation_frequency"], allow_zero=False, high=1000)
+    pol = _positive_int("policy_frequency", config["policy_frequency"], allow_zero=False, high=1000)
+    if sim % pol:
+        _fail("policy_frequency", pol, f"must divide simulation_frequency ({sim}) exactly")
+
+
+def _validate_road(config: Mapping) -> float:
+    """Speed limit, the stretch of traffic, recycling, wrecks and warnings; the traffic length [m]."""
+    if _number("speed_limit", config["speed_limit"]) <= 0:
+        _fail("speed_limit", config["speed_limit"], "must be positive")
+    length = _number("traffic_length", config["traffic_length"])
+    if not 0 < length <= MAX_TRAFFIC_LENGTH:
+        _fail("traffic_length", length, f"must be positive and at most {MAX_TRAFFIC_LENGTH:g} m")
+    if _number("recycle_margin", config["recycle_margin"]) < 0:
+        _fail("recycle_margin", config["recycle_margin"], "must be >= 0")
+    if (
+        config["wreck_clear_time"] is not None
+        and _number("wreck_clear_time", config["wreck_clear_time"]) <= 0
+    ):
+        _fail("wreck_clear_time", config["wreck_clear_time"], "must be positive (or None: never)")
+    margin = config["conflict_margin"]
+    if margin is not None and not 0 <= _number("conflict_margin", margin) <= 10:
+        _fail("conflict_margin", margin, "expected a gap in [0, 10] metres (or None: no warnings)")
+    return length
 
 
 def _validate_shares(key: str, shares: Any, known: Any, expected: str) -> float:

@@ -20,6 +20,7 @@ from roguesim.envs.config import (
     VehicleClass,
     check_keys,
     merge_nested,
+    plain,
     scenario_defaults,
     validate,
 )
@@ -106,7 +107,7 @@ class RogueHighwayEnv(HighwayEnv):
         try:
             if config:
                 check_keys(config, self.config)
-                config = dict(config)
+                config = plain(dict(config))
                 if isinstance(config.get("rogue"), Mapping):
                     config["rogue"] = merge_nested(self.config["rogue"], config["rogue"], "rogue", _REPLACED)
                 if isinstance(config.get("vehicle_mix"), Mapping):

@@ -25,10 +25,12 @@ import hashlib
 import json
 import os
 import pickle
+import re
 import shutil
 import stat
 import sys
 import tempfile
+import time
 import warnings
 from collections.abc import Iterable
 from importlib import metadata
@@ -36,7 +38,8 @@ from pathlib import Path
 
 # What a kernel's machine code depends on besides roguesim's own source.
 _VERSIONED = ("numpy", "numba", "llvmlite", "highway-env")
-_CHECKED = "checked.json"  # entries already read back once: {file name: [size, mtime_ns]}
+_CHECKED = "checked.json"
+_DIGEST_NAME = re.compile(r"[0-9a-f]{20}")  # entries already read back once: {file name: [size, mtime_ns]}
 
 
 class KernelCacheWarning(UserWarning):
@@ -156,6 +159,15 @@ def drop_damaged(directory: Path) -> list[str]:
     return removed
 
 
+def _prune_unused(current: Path, days: float = 30.0) -> None:
+    """Mark `current` used now; remove sibling kernel caches (other digests) unused for `days`."""
+    os.utime(current)
+    horizon = time.time() - days * 86400.0
+    for other in current.parent.iterdir():
+        if other != current and _DIGEST_NAME.fullmatch(other.name) and other.stat().st_mtime < horizon:
+            shutil.rmtree(other, ignore_errors=True)
+
+
 def _temporary_dir(reason: str) -> Path:
     """A private directory for this run only, removed at exit (after one warning naming `reason`)."""
     target = Path(tempfile.mkdtemp(prefix="roguesim-kernels-"))
@@ -183,6 +195,7 @@ def _chosen_dir() -> str:
             )
             sys.stderr.flush()
         target.mkdir(parents=True, exist_ok=True)
+        _prune_unused(target)
         removed = drop_damaged(target)
         if removed:
             warnings.warn(

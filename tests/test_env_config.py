@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 from roguesim import envs
@@ -98,3 +99,31 @@ def test_nested_overrides_merge_and_behaviour_weights_replace():
     assert rogue["zigzag"] == envs.RogueHighwayEnv.default_config()["rogue"]["zigzag"]
     assert {v.behaviour for v in env.road.vehicles if v.is_rogue} == {"speeding"}
     assert {v.MAX_SPEED for v in env.road.vehicles if v.is_rogue} == {55.0}
+
+
+def test_sizes_beyond_any_road_are_refused_with_the_bound():
+    for key, value, bound in (
+        ("lanes_count", 100_000, "32"),
+        ("normal_vehicles_count", 10**9, "1000000"),
+        ("simulation_frequency", 10**6, "1000"),
+    ):
+        with pytest.raises(envs.ConfigError) as err:
+            envs.RogueHighwayEnv(config={key: value})
+        assert str(err.value) == f"config key {key!r} = {value!r}: must be at most {bound}"
+
+
+def test_numpy_scalars_are_numbers_and_are_stored_as_python_ones():
+    import json
+
+    env = envs.RogueHighwayEnv(
+        config={
+            "lanes_count": np.int64(3),
+            "speed_limit": np.float32(30.0),
+            "rogue": {"cutin": {"rate": np.float64(0.1)}},
+        }
+    )
+    assert env.config["lanes_count"] == 3 and type(env.config["lanes_count"]) is int
+    assert type(env.config["speed_limit"]) is float
+    assert json.loads(json.dumps(env.config["rogue"]["cutin"]))["rate"] == 0.1
+    with pytest.raises(envs.ConfigError, match="config key 'lanes_count' = True: expected an integer"):
+        envs.RogueHighwayEnv(config={"lanes_count": np.bool_(True)})

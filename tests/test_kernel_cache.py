@@ -149,3 +149,14 @@ def test_warmup_fills_the_kernel_cache_and_says_where(capsys):
     cache = out.split("(cached in ", 1)[1].rstrip().rstrip(")")
     names = {p.name.split(".")[0] for p in Path(cache).rglob("*.nbi")}
     assert {"traffic_kernels", "collision_kernels", "online_kernels", "conflict_warnings"} <= names
+
+
+def test_kernel_caches_of_other_digests_unused_for_a_month_are_removed(tmp_path):
+    current, recent, old, other = (tmp_path / n for n in ("a" * 20, "b" * 20, "c" * 20, "notes"))
+    for d in (current, recent, old, other):
+        d.mkdir()
+    month_ago = 31 * 86400
+    for d in (old, other):
+        os.utime(d, (d.stat().st_atime - month_ago, d.stat().st_mtime - month_ago))
+    kc._prune_unused(current)
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([current.name, recent.name, "notes"])
