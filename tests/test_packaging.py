@@ -69,3 +69,14 @@ def test_works_beside_a_user_folder_named_envs(tmp_path: Path) -> None:
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "user envs | user predictor | roguesim.envs.rogue_highway"
+
+
+def test_the_checkout_package_finds_envs_and_predictor_beside_it() -> None:
+    """Run from the repository root, the folder roguesim/ is imported whatever is installed; it
+    must still find envs/ and predictor/ (a non-editable install used to fail there)."""
+    import roguesim
+
+    root = Path(roguesim.__file__).resolve().parent.parent
+    if not (root / "pyproject.toml").is_file():
+        pytest.skip("roguesim is imported from an installed copy, not a checkout")
+    assert str(root) in roguesim.__path__
