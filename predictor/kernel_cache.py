@@ -24,7 +24,7 @@ import functools
 import hashlib
 import json
 import os
-import pickle
+import pickletools
 import re
 import shutil
 import stat
@@ -108,15 +108,19 @@ def private_dir(path: Path) -> str | None:
 
 
 def _readable(path: Path) -> bool:
-    """Whether a numba cache file reads back whole (index: version + pickled data; data: pickle)."""
+    """Whether a numba cache file is whole: an index is two pickles (version, data), a data file one.
+
+    Checked by walking the pickle opcodes, without building any object: unpickling a data file would
+    import the very module whose kernels are being set up.
+    """
     try:
         with open(path, "rb") as fh:
-            if path.suffix == ".nbi":
-                pickle.load(fh)
-            pickle.loads(fh.read())
-    except Exception:  # any failure to read back means a damaged entry
+            for _ in range(2 if path.suffix == ".nbi" else 1):
+                for _op in pickletools.genops(fh):
+                    pass
+            return fh.read(1) == b""
+    except (OSError, ValueError):
         return False
-    return True
 
 
 def drop_damaged(directory: Path) -> list[str]:

@@ -11,7 +11,7 @@ import math
 import os
 import time
 from collections import deque
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -157,6 +157,12 @@ def draw_clip(
     pending: deque[tuple[int, FrameState]] = deque()
     produce_s = draw_s = 0.0
     drawn = 0
+    # The bar counts the video's frames; the simulation ahead of the first one is named, not counted.
+    bar = (
+        progress_bars.bar(total=count, desc="simulating ahead", unit="frame", leave=False)
+        if progress
+        else None
+    )
 
     def draw_oldest() -> None:
         nonlocal drawn, draw_s
@@ -168,10 +174,37 @@ def draw_clip(
             view.add(renderer, frame)
         drawn += 1
         draw_s += time.perf_counter() - t
+        if bar is not None:
+            if drawn == 1:
+                bar.set_description("rendering")
+                bar.reset(total=count)  # the ETA starts from the first frame drawn, not from the start
+            bar.update(1)
 
     total = skip + count + lag
     source = iter(frames)
-    for k in progress_bars.iterate(range(total), progress, "rendering", "frame", total=total):
+    try:
+        produce_s = _produce(source, total, skip, count, lag, tracks, pending, draw_oldest)
+        while pending:
+            draw_oldest()
+    finally:
+        if bar is not None:
+            bar.close()
+    return drawn, produce_s, draw_s
+
+
+def _produce(
+    source: Iterator[FrameState],
+    total: int,
+    skip: int,
+    count: int,
+    lag: int,
+    tracks: TrackStore,
+    pending: deque[tuple[int, FrameState]],
+    draw_oldest: Callable[[], None],
+) -> float:
+    """Read up to `total` frames, keep the clip's, draw each once its future is known; seconds reading."""
+    produce_s = 0.0
+    for k in range(total):
         t = time.perf_counter()
         frame = next(source, None)
         produce_s += time.perf_counter() - t
@@ -182,9 +215,7 @@ def draw_clip(
             pending.append((k, frame))  # frames past the clip only serve as the last frames' future
         if k >= skip + lag and pending:
             draw_oldest()
-    while pending:
-        draw_oldest()
-    return drawn, produce_s, draw_s
+    return produce_s
 
 
 class _KeepOne:

@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import sys
-from collections.abc import Iterable, Iterator
-from typing import Any, TypeVar
-
-T = TypeVar("T")
+from typing import Any
 
 
 def wanted(no_progress: bool = False) -> bool:
@@ -26,14 +23,3 @@ def bar(**kwargs: Any) -> Any:
     kwargs.setdefault("dynamic_ncols", True)
     kwargs.setdefault("file", sys.stderr)
     return tqdm(**kwargs)
-
-
-def iterate(items: Iterable[T], enabled: bool, desc: str, unit: str, total: int | None = None) -> Iterator[T]:
-    """`items`, with a bar on stderr when `enabled`."""
-    if not enabled:
-        yield from items
-        return
-    with bar(total=total, desc=desc, unit=unit, leave=False) as b:
-        for item in items:
-            yield item
-            b.update(1)

@@ -176,6 +176,8 @@ def test_progress_bars_on_a_terminal_and_only_there(tmp_path, args, bar):
     out = ["--out", str(tmp_path / ("data" if args[0] == "generate" else "c.mp4"))]
     status, shown = _stderr_on_a_terminal([*args, *out])
     assert status == 0 and f"{bar}:" in shown and "%|" in shown
+    if args[0] == "render":  # counts the clip's 20 frames, not the simulation ahead of them
+        assert "/20 " in shown and "/160" not in shown
     status, quiet = _stderr_on_a_terminal(
         [*args, "--no-progress", "--out", str(tmp_path / "q" / out[1].split("/")[-1])]
     )
