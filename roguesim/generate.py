@@ -22,6 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from roguesim import dataset
+from roguesim import progress as progress_bars
 from roguesim.episode import ENV_ID, make_env
 from roguesim.episode_runners import BACKENDS, EpisodeRunner, Finished, check_backend, make_runner
 from roguesim.errors import RoguesimError
@@ -171,9 +172,14 @@ def generate_dataset(
     workers: int = 1,
     backend: str = "local",
     resume: bool = False,
-    progress: bool = True,
+    progress: bool | None = None,
 ) -> GenerateSummary:
-    """Generate (or with `resume`, finish) the dataset `settings` describes in directory `out`."""
+    """Generate (or with `resume`, finish) the dataset `settings` describes in directory `out`.
+
+    `progress`: bars on stderr; None shows them only when stderr is a terminal.
+    """
+    if progress is None:
+        progress = progress_bars.wanted()
     start = time.perf_counter()
     settings.validate()
     if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
