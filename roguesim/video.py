@@ -260,11 +260,11 @@ class VideoWriter:
 
 def save_png(rgb: np.ndarray, path: str | os.PathLike[str]) -> Path:
     """Write an (H, W, 3) RGB frame as a PNG, atomically (temporary file, then rename)."""
-    import imageio.v3 as iio
+    from PIL import Image
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out.parent)
     with atomic_path(out) as tmp:
-        iio.imwrite(tmp, np.ascontiguousarray(rgb), extension=".png")
+        Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).save(tmp, format="PNG")
     return out
