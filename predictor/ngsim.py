@@ -22,11 +22,15 @@ import numpy as np
 
 from roguesim.predictor.context import CONTEXT_NAMES, frames_context, track_speeds
 from roguesim.predictor.errors import PredictorError
+from roguesim.predictor.features import FrameTable
 from roguesim.predictor.tracks import Track
 
 FEET = 0.3048
 NGSIM_DT = 0.1
 REQUIRED = ("Vehicle_ID", "Frame_ID", "Local_X", "Local_Y")
+# Read when present: the sequence MNN's features use the lane and length (predictor.features).
+OPTIONAL = ("Location", "Global_Time", "Lane_ID", "v_Length", "v_Class", "v_Vel")
+DEFAULT_LENGTH = 4.5  # m, when the file has no v_Length column
 # Column order of the original headerless NGSIM .txt files (US-101, I-80).
 TXT_COLUMNS = (
     "Vehicle_ID",
@@ -62,6 +66,11 @@ class NGSIMData:
     vehicles: int  # distinct vehicles with at least one kept track
     sha256: str = ""
     locations: list[str] = field(default_factory=list)
+    # Every kept row (sorted by location, vehicle, frame; a track's meta["rows"] are its rows):
+    # positions, velocities, lane and length, for predictor.features.
+    table: FrameTable | None = None
+    speed: np.ndarray | None = None  # (rows,) v_Vel in m/s (NaN without that column)
+    vehicle_class: np.ndarray | None = None  # (rows,) v_Class (1 motorcycle, 2 car, 3 truck; 0 absent)
 
     def provenance(self) -> dict:
         """What identifies this file in a weights file's provenance."""
@@ -108,7 +117,7 @@ def _read_columns_arrow(path: Path, skip: int, first: str) -> tuple[dict, int] |
     lookup = {h.lower(): h for h in header}
     if len(lookup) != len(header) or any(name.lower() not in lookup for name in REQUIRED):
         return None
-    wanted = list(REQUIRED) + [c for c in ("Location", "Global_Time", "Lane_ID") if c.lower() in lookup]
+    wanted = list(REQUIRED) + [c for c in OPTIONAL if c.lower() in lookup]
     real = {c: lookup[c.lower()] for c in wanted}
     types = {real[c]: pa.float64() for c in wanted if c != "Location"}
     if "Location" in real:
@@ -137,12 +146,12 @@ def _read_columns_arrow(path: Path, skip: int, first: str) -> tuple[dict, int] |
         "Frame_ID",
         "Local_X",
         "Local_Y",
-        *(("Lane_ID",) if "Lane_ID" in columns else ()),
+        *(c for c in ("Lane_ID", "v_Length", "v_Class", "v_Vel") if c in columns),
     ):
         arr = columns[c]
         if not np.all(np.isfinite(arr)):
             return None
-        if c in ("Vehicle_ID", "Frame_ID", "Lane_ID") and not (
+        if c in ("Vehicle_ID", "Frame_ID", "Lane_ID", "v_Class") and not (
             np.all(arr == np.round(arr)) and np.all(np.abs(arr) < 2.0**53)
         ):
             return None
@@ -177,7 +186,7 @@ def _read_columns(path: Path) -> tuple[dict[str, list[str]], int]:
             header = list(TXT_COLUMNS)
             first_line = skip + 1
         lookup = {h.lower(): i for i, h in enumerate(header)}
-        wanted = list(REQUIRED) + [c for c in ("Location", "Global_Time", "Lane_ID") if c.lower() in lookup]
+        wanted = list(REQUIRED) + [c for c in OPTIONAL if c.lower() in lookup]
         for name in REQUIRED:
             if name.lower() not in lookup:
                 found = ", ".join(" ".join(h.split()) for h in header[:30])  # one line
@@ -249,42 +258,50 @@ def load_ngsim(
     local_x = _numbers(path, "Local_X", columns["Local_X"], first_line, integer=False)
     local_y = _numbers(path, "Local_Y", columns["Local_Y"], first_line, integer=False)
     has_lane = "Lane_ID" in columns
-    lane_id = (
-        _numbers(path, "Lane_ID", columns["Lane_ID"], first_line, integer=True)
-        if has_lane
-        else np.zeros(len(vehicle), dtype=np.int64)
-    )
+    n_rows = len(vehicle)
+
+    def optional(name: str, integer: bool, default: float) -> np.ndarray:
+        if name in columns:
+            return _numbers(path, name, columns[name], first_line, integer=integer)
+        return np.full(n_rows, default, dtype=np.int64 if integer else np.float64)
+
+    lane_id = optional("Lane_ID", True, 0)
+    length = optional("v_Length", False, DEFAULT_LENGTH / FEET) * FEET
+    vclass = optional("v_Class", True, 0)
+    speed = optional("v_Vel", False, np.nan) * FEET  # NaN: no v_Vel column
     loc_names = np.array([s.strip() for s in columns.get("Location", [""] * len(vehicle))])
+    cols = {
+        "vehicle": vehicle,
+        "frame": frame,
+        "local_x": local_x,
+        "local_y": local_y,
+        "loc": loc_names,
+        "lane": lane_id,
+        "length": length,
+        "vclass": vclass,
+        "speed": speed,
+    }
     if location is not None:
         keep = loc_names == location
         if not np.any(keep):
             found = ", ".join(sorted(set(loc_names.tolist())))
             raise PredictorError(f"{path}: column 'Location' has no value {location!r} (found: {found})")
-        vehicle, frame, local_x, local_y, loc_names, lane_id = (
-            vehicle[keep],
-            frame[keep],
-            local_x[keep],
-            local_y[keep],
-            loc_names[keep],
-            lane_id[keep],
-        )
-    rows = int(vehicle.size)
-    locations, loc_code = np.unique(loc_names, return_inverse=True)
-    order = np.lexsort((frame, vehicle, loc_code))
-    vehicle, frame, loc_code, lane_id = vehicle[order], frame[order], loc_code[order], lane_id[order]
-    positions = np.stack([local_y[order], local_x[order]], axis=1) * FEET
+        cols = {k: v[keep] for k, v in cols.items()}
+    rows = int(cols["vehicle"].size)
+    locations, loc_code = np.unique(cols["loc"], return_inverse=True)
+    order = np.lexsort((cols["frame"], cols["vehicle"], loc_code))
+    cols = {k: v[order] for k, v in cols.items()}
+    loc_code = loc_code[order]
+    vehicle, frame, lane_id = cols["vehicle"], cols["frame"], cols["lane"]
+    positions = np.stack([cols["local_y"], cols["local_x"]], axis=1) * FEET
     same = (np.diff(loc_code) == 0) & (np.diff(vehicle) == 0)
     duplicate = np.concatenate([[False], same & (np.diff(frame) == 0)])
     n_duplicates = int(duplicate.sum())
     if n_duplicates:
         keep = ~duplicate
-        vehicle, frame, loc_code, positions, lane_id = (
-            vehicle[keep],
-            frame[keep],
-            loc_code[keep],
-            positions[keep],
-            lane_id[keep],
-        )
+        cols = {k: v[keep] for k, v in cols.items()}
+        loc_code, positions = loc_code[keep], positions[keep]
+        vehicle, frame, lane_id = cols["vehicle"], cols["frame"], cols["lane"]
     # A new part starts at a new vehicle (or location) or wherever Frame_ID does not advance by 1.
     new_vehicle = np.concatenate([[True], (np.diff(loc_code) != 0) | (np.diff(vehicle) != 0)])
     new_part = new_vehicle | np.concatenate([[True], np.diff(frame) != 1])
@@ -295,6 +312,20 @@ def load_ngsim(
     if has_lane and len(vehicle):
         vx = track_speeds(positions[:, 0], NGSIM_DT, new_part)
         context = frames_context(frame, positions[:, 0], lane_id, vx, CONTEXT_NAMES, group=loc_code)
+    # Every kept row, for the sequence MNN's features (predictor.features): velocities are backward
+    # position differences (the own input's quantity), as the context's speeds.
+    table = FrameTable(
+        frame=frame,
+        group=loc_code.astype(np.int64),
+        vehicle=vehicle,
+        x=positions[:, 0],
+        y=positions[:, 1],
+        vx=track_speeds(positions[:, 0], NGSIM_DT, new_part),
+        vy=track_speeds(positions[:, 1], NGSIM_DT, new_part),
+        lane=lane_id,
+        length=cols["length"],
+        dt=NGSIM_DT,
+    )
     # A track of N samples counts as N * dt seconds (30 samples = "3 s"), as windows do.
     min_samples = max(int(np.ceil(min_duration / NGSIM_DT - 1e-9)), 2)
     name = path.name
@@ -322,6 +353,8 @@ def load_ngsim(
                     "location": str(locations[code]),
                     "first_frame": int(frame[start]),
                     "source": name,
+                    "rows": [int(start), int(stop)],  # its rows of NGSIMData.table
+                    "vehicle_class": int(cols["vclass"][start]),
                 },
                 context=None if context is None else context[start:stop],
                 context_names=CONTEXT_NAMES if context is not None else (),
@@ -340,4 +373,7 @@ def load_ngsim(
         vehicles=len({t.vehicle for t in tracks}),
         sha256=file_sha256(path),
         locations=[str(s) for s in locations],
+        table=table,
+        speed=cols["speed"],
+        vehicle_class=cols["vclass"],
     )
