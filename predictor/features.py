@@ -268,14 +268,15 @@ def frames_features(table: FrameTable, rows: np.ndarray, road: Road = HIGHWAY_RO
     out = np.zeros((len(rows), len(FRAME_FEATURES)))
     if not len(rows):
         return out
-    keys = np.stack([np.asarray(table.group, np.int64), np.asarray(table.frame, np.int64)], axis=1)
-    _, inverse = np.unique(keys, axis=0, return_inverse=True)
-    inverse = inverse.reshape(-1)
-    order = np.argsort(inverse, kind="stable")
-    bounds = np.flatnonzero(np.diff(inverse[order])) + 1
+    key = np.asarray(table.group, np.int64) * (1 << 40) + np.asarray(table.frame, np.int64)
+    wanted_keys = np.unique(key[rows])
+    # Only the frames holding a wanted row; each frame's rows in increasing order (stable sort).
+    sub = np.flatnonzero(np.isin(key, wanted_keys))
+    order = sub[np.argsort(key[sub], kind="stable")]
+    bounds = np.flatnonzero(np.diff(key[order])) + 1
     position = np.full(len(table), -1, np.int64)  # table row -> output row
     position[rows] = np.arange(len(rows))
-    for idx in np.split(order, bounds):  # a stable sort: each frame's rows in increasing order
+    for idx in np.split(order, bounds):
         sel = idx[position[idx] >= 0]
         if sel.size:
             out[position[sel]] = frame_features(table.frame_at(idx), np.searchsorted(idx, sel), road)

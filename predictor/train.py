@@ -33,7 +33,7 @@ HIDDEN_ERRORS = ("normalised", "metric")
 _CHUNK_UPDATES = 2_000_000
 
 
-MODELS = ("paper", "horizon")
+MODELS = ("paper", "horizon", "mnn")  # mnn: the sequence MNN (predictor.seqmnn, seqtrain)
 
 
 def _opt(default, help: str, choices: tuple | None = None, **extra):  # noqa: A002 - argparse's name
@@ -52,7 +52,12 @@ class TrainSettings:
     `TrainSettings.for_model("horizon")` gives the horizon network's.
     """
 
-    model: str = _opt("paper", "network: paper (2-6-2, one step, rolled out) or horizon", MODELS)
+    model: str = _opt(
+        "paper",
+        "network: paper (2-6-2, one step, rolled out), horizon, or mnn (the sequence MNN: neighbours, "
+        "memory neurons over 3 s, K modes with spread; trained by Adam)",
+        MODELS,
+    )
     context: tuple[str, ...] = _opt(
         (), "horizon network: traffic-context inputs, comma separated (predictor.context)", sequence=True
     )

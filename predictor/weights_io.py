@@ -1,5 +1,11 @@
 """Versioned weights files (.npz, no pickles): every parameter, sizes, units, settings, provenance.
 
+Version 3 holds the sequence MNN (`predictor.seqmnn`): arrays SEQ_PARAM_NAMES, x_mean, x_scale,
+y_scale; meta["kind"] = "seq", meta["features"] (the feature set, its names, sampling and road;
+refused in one line when it is not this code's), knots, modes, settings, provenance, references.
+`load_model` reads every version (MNNParams for 1-2, SeqMNN for 3); `load_weights` reads 1-2
+and refuses 3 in one line naming the version.
+
 Layout (format "roguesim-mnn"): float64 arrays W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L,
 beta (`mnn.PARAM_NAMES`), norm_scale; scalars a, dt, hidden_size, format_version; string entries
 format and meta (JSON with "settings", "provenance" and "sizes").
@@ -28,8 +34,10 @@ from roguesim.predictor.errors import PredictorError
 from roguesim.predictor.mnn import N_IO, PARAM_NAMES, MNNParams, param_shapes
 
 FORMAT_NAME = "roguesim-mnn"
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+FORMAT_VERSION = 2  # what save_weights writes (the paper and horizon networks)
+SEQ_FORMAT_VERSION = 3  # what save_model writes for the sequence MNN (predictor.seqmnn)
+READABLE_VERSIONS = (1, 2)  # what load_weights reads (MNNParams)
+MODEL_VERSIONS = (1, 2, 3)  # what load_model reads
 # Bounds on what a weights file may declare (a real network is far below every one of them).
 MAX_HIDDEN = 4096
 MAX_INPUTS = 256
@@ -228,6 +236,11 @@ def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
             f"{where}: not a roguesim MNN weights file (format entry missing or not {FORMAT_NAME!r})"
         )
     version = _scalar(data, "format_version", where, int)
+    if version == SEQ_FORMAT_VERSION:
+        raise PredictorError(
+            f"{where}: format version {version} holds the sequence MNN, not the paper/horizon network "
+            f"this reader returns; load it with roguesim.predictor.weights_io.load_model"
+        )
     if version not in READABLE_VERSIONS:
         raise PredictorError(
             f"{where}: format version {version} is not supported (this version reads "
@@ -315,6 +328,130 @@ def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
             references=references,
             inputs=tuple(inputs),
             horizon=tuple(horizon),
+        )
+    except PredictorError as exc:
+        raise PredictorError(f"{where}: {exc}") from None
+
+
+def save_model(model, path: str | os.PathLike) -> Path:
+    """Write a sequence MNN (format version 3) or a paper/horizon network (version 2) atomically."""
+    from roguesim.predictor.seqmnn import SEQ_PARAM_NAMES, SeqMNN
+
+    if not isinstance(model, SeqMNN):
+        return save_weights(model, path)
+    path = Path(path)
+    meta = {
+        "kind": "seq",
+        "features": model.features.to_json(),
+        "knots": list(model.knots),
+        "modes": model.modes,
+        "settings": model.settings,
+        "provenance": model.provenance,
+        "references": model.references,
+    }
+    try:
+        meta_text = json.dumps(meta, sort_keys=True, allow_nan=False)
+    except (TypeError, ValueError) as exc:
+        raise PredictorError(f"weights {path}: settings/provenance are not plain JSON ({exc})") from exc
+    entries = {name: np.asarray(model.params[name], np.float64) for name in SEQ_PARAM_NAMES}
+    entries.update(
+        x_mean=model.x_mean,
+        x_scale=model.x_scale,
+        y_scale=model.y_scale,
+        format=np.array(FORMAT_NAME),
+        format_version=np.array(SEQ_FORMAT_VERSION, dtype=np.int64),
+        dt=np.array(model.dt),
+        hidden_size=np.array(model.hidden_size, dtype=np.int64),
+        meta=np.array(meta_text),
+    )
+    check_weights_path(path)
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+        np.savez_compressed(fh, **entries)  # type: ignore[arg-type]
+    return path
+
+
+def load_model(path_or_name: str | os.PathLike | None = None):
+    """Any weights file: MNNParams (format versions 1-2) or SeqMNN (version 3); one line on bad input."""
+    path = resolve_weights(path_or_name)
+    where = f"weights file {path}"
+    try:
+        headers = _member_headers(path, where) if zipfile.is_zipfile(path) else {}
+        version_of = None
+        if "format_version" in headers and headers["format_version"][0] == ():
+            with np.load(path, allow_pickle=False) as npz:
+                version_of = int(npz["format_version"])
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError):
+        version_of = None
+    if version_of != SEQ_FORMAT_VERSION:
+        if version_of is not None and version_of not in MODEL_VERSIONS:
+            raise PredictorError(
+                f"{where}: format version {version_of} is not supported (this version reads "
+                f"{', '.join(map(str, MODEL_VERSIONS))})"
+            )
+        return load_weights(path)  # versions 1-2, and every refusal of a damaged file
+    return _load_seq(path, where, headers)
+
+
+def _load_seq(path: Path, where: str, headers: dict):
+    from roguesim.predictor.features import FRAME_FEATURES, FeatureConfig
+    from roguesim.predictor.seqmnn import SEQ_PARAM_NAMES, SeqMNN, n_outputs, seq_shapes
+
+    with np.load(path, allow_pickle=False) as npz:
+        if "meta" not in headers or headers["meta"][0] != () or npz["meta"].dtype.kind not in "US":
+            raise PredictorError(f"{where}: missing or malformed entry 'meta'")
+        try:
+            meta = json.loads(str(npz["meta"].item()))
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise PredictorError(f"{where}: entry 'meta' is not valid JSON ({str(exc)[:100]})") from None
+        if not isinstance(meta, dict) or meta.get("kind") != "seq":
+            raise PredictorError(f"{where}: format version 3 without meta['kind'] = 'seq'")
+        features = FeatureConfig.from_json(meta.get("features"), where)
+        knots, modes = meta.get("knots"), meta.get("modes")
+        if not (
+            isinstance(knots, list)
+            and 1 <= len(knots) <= MAX_HORIZON
+            and all(isinstance(k, int) and not isinstance(k, bool) and k >= 1 for k in knots)
+            and isinstance(modes, int)
+            and 1 <= modes <= 64
+        ):
+            raise PredictorError(f"{where}: meta['knots'] / meta['modes'] malformed")
+        H = int(npz["hidden_size"]) if "hidden_size" in headers else -1
+        if not 1 <= H <= MAX_HIDDEN:
+            raise PredictorError(f"{where}: hidden_size {H}, expected 1..{MAX_HIDDEN}")
+        F = len(FRAME_FEATURES)
+        shapes = dict(
+            seq_shapes(F, H, n_outputs(modes, len(knots))), x_mean=(F,), x_scale=(F,), y_scale=(len(knots), 2)
+        )
+        arrays = {}
+        for name, shape in shapes.items():
+            if name not in headers:
+                raise PredictorError(f"{where}: missing array {name!r}")
+            if headers[name][0] != shape or headers[name][1].kind not in "fiu":
+                raise PredictorError(
+                    f"{where}: array {name!r} has shape {headers[name][0]}, expected {shape}"
+                )
+            arr = npz[name].astype(np.float64)
+            if not np.all(np.isfinite(arr)):
+                raise PredictorError(f"{where}: array {name!r} has a non-finite value")
+            arrays[name] = arr
+        dt = float(npz["dt"]) if "dt" in headers else float("nan")
+    if not np.isfinite(dt) or dt <= 0:
+        raise PredictorError(f"{where}: dt = {dt!r}, expected a positive number")
+    if np.any(arrays["x_scale"] <= 0) or np.any(arrays["y_scale"] <= 0):
+        raise PredictorError(f"{where}: x_scale and y_scale must be > 0")
+    try:
+        return SeqMNN(
+            params={n: arrays[n] for n in SEQ_PARAM_NAMES},
+            x_mean=arrays["x_mean"],
+            x_scale=arrays["x_scale"],
+            y_scale=arrays["y_scale"],
+            knots=tuple(knots),
+            modes=modes,
+            dt=dt,
+            features=features,
+            settings=dict(meta.get("settings") or {}),
+            provenance=dict(meta.get("provenance") or {}),
+            references=dict(meta.get("references") or {}),
         )
     except PredictorError as exc:
         raise PredictorError(f"{where}: {exc}") from None

@@ -117,8 +117,86 @@ def add_parser(subparsers) -> None:
         "overlaps a test window in time) (vehicle)",
     )
     add_settings_arguments(p)
+    mnn = p.add_argument_group("--model mnn (the sequence MNN)")
+    mnn.add_argument(
+        "--hidden-choices",
+        type=_int_list,
+        default=None,
+        metavar="H,H",
+        help="hidden sizes tried, the best by validation loss kept (32,64,128; --hidden H: just H)",
+    )
+    mnn.add_argument(
+        "--modes", type=_int_list, default=None, metavar="K,K", help="modes tried, chosen by validation (6)"
+    )
+    mnn.add_argument(
+        "--max-seconds", type=float, default=None, metavar="S", help="wall-clock bound per fit (600)"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected integers separated by commas, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def seq_settings_from_args(args: argparse.Namespace):
+    """The `SeqSettings` of `--model mnn` (hidden candidates, modes, epochs, seed, time bound)."""
+    import dataclasses
+
+    from roguesim.predictor.seqtrain import SeqSettings
+
+    base = SeqSettings()
+    hidden = args.hidden_choices or ((args.hidden,) if getattr(args, "hidden", None) else base.hidden)
+    fit = dataclasses.replace(
+        base.fit,
+        seed=int(args.seed or 0),
+        **({"max_epochs": int(args.epochs)} if getattr(args, "epochs", None) else {}),
+        **({"max_seconds": float(args.max_seconds)} if args.max_seconds else {}),
+    )
+    return dataclasses.replace(base, hidden=tuple(hidden), modes=tuple(args.modes or base.modes), fit=fit)
+
+
+def run_seq(args: argparse.Namespace) -> int:
+    """`train --model mnn`: split, train the sequence MNN with its references, save (format 3)."""
+    from roguesim.predictor.protocol import split_tracks, track_fingerprint
+    from roguesim.predictor.seqtrain import train_seq
+    from roguesim.predictor.weights_io import save_model
+
+    settings = seq_settings_from_args(args)
+    recording, sources = load_recording(args)
+    seed = int(args.seed or 0)
+    train, test = split_tracks(recording.tracks, args.split, args.test_fraction, seed)
+    if not train:
+        raise RoguesimError(f"test fraction {args.test_fraction:g} leaves no training vehicle")
+    provenance = {
+        "sources": sources,
+        "split": {
+            "unit": args.split,
+            "test_fraction": float(args.test_fraction),
+            "seed": seed,
+            "n_train_vehicles": len({t.vehicle for t in train}),
+            "n_test_vehicles": len({t.vehicle for t in test}),
+        },
+        "train_vehicles": sorted({t.vehicle for t in train}),
+        "test_vehicles": sorted({t.vehicle for t in test}),
+        "train_fingerprints": sorted({track_fingerprint(t) for t in train}),
+    }
+    echo = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
+    model = train_seq(recording, train, settings, provenance=provenance, echo=echo)
+    path = save_model(model, args.out)
+    chosen, split = model.settings["chosen"], provenance["split"]
+    print(
+        f"wrote {path}: sequence MNN, hidden {chosen['hidden']}, {chosen['modes']} modes, "
+        f"{model.settings['seconds']:.1f} s of training on {split['n_train_vehicles']} vehicles "
+        f"({split['n_test_vehicles']} held out)"
+    )
+    return 0
 
 
 def load_training_tracks(
@@ -163,6 +241,8 @@ def run(args: argparse.Namespace) -> int:
     from roguesim.predictor.weights_io import check_weights_path
 
     check_weights_path(args.out)  # before loading and training, not after
+    if args.model == "mnn":
+        return run_seq(args)
 
     settings = settings_from_args(args)
     tracks, sources = load_training_tracks(args)
@@ -188,3 +268,63 @@ def run(args: argparse.Namespace) -> int:
         )
     )
     return 0
+
+
+def load_recording(args: argparse.Namespace, min_duration: float | None = None):
+    """The tracks of --ngsim FILE or --data DIR with every vehicle's rows (`predictor.seqtrain.Recording`),
+    what the sequence MNN's features are built from; and the source descriptions."""
+    import numpy as np
+
+    from roguesim.predictor.features import HIGHWAY_ROAD, NGSIM_ROAD, FrameTable
+    from roguesim.predictor.seqtrain import Recording
+
+    if args.ngsim:
+        from roguesim.predictor.ngsim import load_ngsim
+
+        md = args.min_duration if min_duration is None else min_duration
+        data = load_ngsim(args.ngsim, min_duration=md)
+        source = dict(data.provenance(), kind="ngsim", min_duration=md)
+        return Recording(data.table, data.tracks, NGSIM_ROAD), [source]
+    from roguesim.dataset import episode_tracks, list_episodes, read_episode
+
+    parts: dict[str, list] = {
+        k: [] for k in ("frame", "group", "vehicle", "x", "y", "vx", "vy", "lane", "length")
+    }
+    tracks = []
+    offset = 0
+    dt = None
+    for info in list_episodes(args.data):
+        table = read_episode(info)
+        dt = info.dt
+        vid = table.column("vehicle_id").to_numpy().astype(np.int64)
+        frame = table.column("frame").to_numpy().astype(np.int64)
+        order = np.lexsort((frame, vid))  # by vehicle, then frame: each track's rows contiguous
+        cols = {
+            "frame": frame,
+            "vehicle": vid,
+            **{c: table.column(c).to_numpy().astype(np.float64) for c in ("x", "y", "vx", "vy", "length")},
+            "lane": table.column("lane").to_numpy().astype(np.int64),
+        }
+        for name, values in cols.items():
+            parts[name].append(values[order])
+        parts["group"].append(np.full(len(order), info.index, np.int64))
+        key = vid[order] * (1 << 32) + frame[order]
+        for t in episode_tracks(table, info, rogue_only=not args.all_vehicles):
+            start = offset + int(
+                np.searchsorted(key, t.meta["vehicle_id"] * (1 << 32) + t.meta["first_frame"])
+            )
+            t.meta["rows"] = [start, start + len(t)]
+            tracks.append(t)
+        offset += len(order)
+    if not tracks or dt is None:
+        raise RoguesimError(
+            f"{args.data}: the dataset holds no {'' if args.all_vehicles else 'rogue '}vehicle tracks"
+        )
+    ft = FrameTable(**{k: np.concatenate(v) for k, v in parts.items()}, dt=float(dt))
+    source = {
+        "kind": "dataset",
+        "name": Path(args.data).name,
+        "rogue_only": not args.all_vehicles,
+        "tracks": len(tracks),
+    }
+    return Recording(ft, tracks, HIGHWAY_ROAD), [source]
