@@ -64,3 +64,94 @@ def score(pred: np.ndarray, truth: np.ndarray, dt: float, horizons_s: Sequence[f
         "ade": ade(pred, truth),
         "fde": fde(pred, truth),
     }
+
+
+# Distribution metrics. A predictive distribution at each step is a mixture of K bivariate
+# Gaussians with diagonal covariances: means `modes` (n, K, steps, 2), standard deviations
+# `sigma` (same shape), weights `probs` (n, K); a single Gaussian is K = 1 with probs 1.
+
+
+def min_ade(modes: np.ndarray, truth: np.ndarray) -> float:
+    """Mean over windows of the smallest (over the K modes) average displacement over the horizon."""
+    d = np.linalg.norm(np.asarray(modes) - np.asarray(truth)[:, None], axis=-1)  # (n, K, steps)
+    return float(np.mean(np.min(np.mean(d, axis=2), axis=1)))
+
+
+def min_fde(modes: np.ndarray, truth: np.ndarray) -> float:
+    """Mean over windows of the smallest (over the K modes) displacement at the last step."""
+    d = np.linalg.norm(np.asarray(modes)[:, :, -1] - np.asarray(truth)[:, None, -1], axis=-1)
+    return float(np.mean(np.min(d, axis=1)))
+
+
+def _log_density(point: np.ndarray, modes: np.ndarray, sigma: np.ndarray, probs: np.ndarray) -> np.ndarray:
+    """log of the mixture density at point (n, 2) of components modes/sigma (n, K, 2), probs (n, K)."""
+    r = (point[:, None] - modes) / sigma
+    comp = -0.5 * np.sum(r * r, axis=-1) - np.sum(np.log(sigma), axis=-1) - np.log(2.0 * np.pi)
+    logw = np.log(np.maximum(probs, 1e-300)) + comp
+    top = logw.max(axis=1)
+    return top + np.log(np.sum(np.exp(logw - top[:, None]), axis=1))
+
+
+def nll_at(modes, sigma, probs, truth, steps: Sequence[int]) -> np.ndarray:
+    """Mean negative log-likelihood (nats) of the true 2-D position at each step k (1-based)."""
+    modes, sigma, truth = np.asarray(modes), np.asarray(sigma), np.asarray(truth)
+    return np.array(
+        [
+            -np.mean(_log_density(truth[:, k - 1], modes[:, :, k - 1], sigma[:, :, k - 1], probs))
+            for k in steps
+        ]
+    )
+
+
+def coverage_at(
+    modes, sigma, probs, truth, steps: Sequence[int], levels=(0.5, 0.9), samples: int = 200, seed: int = 0
+) -> dict[str, list[float]]:
+    """Share of windows whose true position lies in the predicted highest-density region of each level.
+
+    The region of level p is {z: f(z) >= c_p} holding probability p. The truth is inside it when
+    P(f(Z) > f(truth)) <= p; for one Gaussian that is the Mahalanobis test against the chi-square
+    (2) quantile -2 ln(1 - p), exactly; for a mixture P is estimated from `samples` draws per
+    window (seeded). Returns {"50": [...], "90": [...]} (one value per step).
+    """
+    modes, sigma, truth = np.asarray(modes), np.asarray(sigma), np.asarray(truth)
+    probs = np.asarray(probs)
+    n, K = probs.shape
+    out: dict[str, list[float]] = {f"{round(100 * p)}": [] for p in levels}
+    rng = np.random.default_rng(seed)
+    for k in steps:
+        mu, sg, tr = modes[:, :, k - 1], sigma[:, :, k - 1], truth[:, k - 1]
+        if K == 1:
+            d2 = np.sum(((tr - mu[:, 0]) / sg[:, 0]) ** 2, axis=1)
+            for p in levels:
+                out[f"{round(100 * p)}"].append(float(np.mean(d2 <= -2.0 * np.log(1.0 - p))))
+            continue
+        level = np.empty(n)
+        f_true = _log_density(tr, mu, sg, probs)
+        for a in range(0, n, 2048):
+            b = min(a + 2048, n)
+            cum = np.cumsum(probs[a:b], axis=1)
+            u = rng.random((b - a, samples))
+            comp = np.minimum((u[:, :, None] > cum[:, None, :]).sum(axis=2), K - 1)  # (m, S)
+            rows = np.arange(b - a)[:, None]
+            z = mu[a:b][rows, comp] + sg[a:b][rows, comp] * rng.standard_normal((b - a, samples, 2))
+            fz = np.stack(
+                [_log_density(z[:, s], mu[a:b], sg[a:b], probs[a:b]) for s in range(samples)], axis=1
+            )
+            level[a:b] = np.mean(fz > f_true[a:b, None], axis=1)
+        for p in levels:
+            out[f"{round(100 * p)}"].append(float(np.mean(level <= p)))
+    return out
+
+
+def distribution_score(
+    modes, sigma, probs, truth, dt: float, horizons_s: Sequence[float] = HORIZONS_S, seed: int = 0
+) -> dict:
+    """min_ade, min_fde (with "modes": K), nll and coverage at each horizon for one predictor."""
+    steps = horizon_steps(dt, horizons_s)
+    return {
+        "modes": int(np.asarray(probs).shape[1]),
+        "min_ade": min_ade(modes, truth),
+        "min_fde": min_fde(modes, truth),
+        "nll": nll_at(modes, sigma, probs, truth, steps).tolist(),
+        "coverage": coverage_at(modes, sigma, probs, truth, steps, seed=seed),
+    }

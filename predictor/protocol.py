@@ -193,10 +193,12 @@ class Evaluation:
     horizons_s: list[float] = field(default_factory=lambda: list(HORIZONS_S))
     subset: str = ""
     overlap_vehicles: int = 0
+    by_behaviour: dict = field(default_factory=dict)  # {behaviour: {predictor: rmse}} (synthetic data)
+    distribution: dict = field(default_factory=dict)  # the sequence MNN's modes, mode_probs, sigma
 
     def to_json(self) -> dict:
-        """The documented JSON object: dt, windows, predictors{name: rmse, rmse_paper, ade, fde}."""
-        return {
+        """The documented JSON object: dt, windows, predictors{name: rmse, rmse_paper, ade, fde, ...}."""
+        out = {
             "dt": self.dt,
             "windows": len(self.windows),
             "vehicles": len(self.windows.vehicles),
@@ -206,6 +208,9 @@ class Evaluation:
             "skipped_short_tracks": self.windows.skipped,
             "predictors": self.scores,
         }
+        if self.by_behaviour:
+            out["by_behaviour"] = self.by_behaviour
+        return out
 
     def table(self) -> str:
         """Plain-text tables: field RMSE at each horizon with ADE/FDE, then the paper's formula."""
@@ -229,6 +234,31 @@ class Evaluation:
         lines += ["", "RMSE (m), paper's formula     " + "".join(f"{h:>7}" for h in heads)]
         for name, s in self.scores.items():
             lines.append(f"  {name:<28}" + "".join(f"{v:7.2f}" for v in s["rmse_paper"]))
+        dist = {name: s for name, s in self.scores.items() if "nll" in s}
+        if dist:
+            lines += [
+                "",
+                "NLL (nats), 2-D position       " + "".join(f"{h:>7}" for h in heads) + "  minADE minFDE  K",
+            ]
+            for name, s in dist.items():
+                lines.append(
+                    f"  {name:<28}"
+                    + "".join(f"{v:7.2f}" for v in s["nll"])
+                    + f"{s['min_ade']:7.2f}{s['min_fde']:7.2f}{s['modes']:3d}"
+                )
+            lines += ["", "coverage of the 90 % region   " + "".join(f"{h:>7}" for h in heads)]
+            for name, s in dist.items():
+                lines.append(f"  {name:<28}" + "".join(f"{v:7.2f}" for v in s["coverage"]["90"]))
+        if self.by_behaviour:
+            lines += [
+                "",
+                "RMSE at 5 s by behaviour (m)  " + "".join(f"{n:>11}" for n in ("mnn", "ridge", "cv")),
+            ]
+            for b, preds in self.by_behaviour.items():
+                lines.append(
+                    f"  {b:<28}"
+                    + "".join(f"{preds[n][-1]:11.2f}" for n in ("mnn", "ridge", "cv") if n in preds)
+                )
         return "\n".join(lines)
 
 

@@ -192,3 +192,56 @@ def test_json_never_prints_nan_or_infinity():
     text = evaluation_json(Result(), "w.npz")
     assert "NaN" not in text and "Infinity" not in text
     assert json.loads(text)["predictors"]["mnn"] == {"rmse": [1.0, None], "ade": None}
+
+
+def test_sequence_mnn_trains_and_evaluates_with_distribution_fields(ngsim_file, tmp_path, capsys):
+    out = tmp_path / "seq.npz"
+    args = ["train", "--ngsim", str(ngsim_file), "--out", str(out), "--model", "mnn", "--hidden", "4"]
+    assert main([*args, "--epochs", "3", "--test-fraction", "0.25", "--no-progress"]) == 0
+    assert "sequence MNN, hidden 4, 6 modes" in capsys.readouterr().out
+    assert (
+        main(["evaluate", "--ngsim", str(ngsim_file), "--weights", str(out), "--json", "--no-progress"]) == 0
+    )
+    result = json.loads(capsys.readouterr().out)
+    preds = result["predictors"]
+    assert {"mnn", "cv", "ridge", "kalman_cv"} <= set(preds)
+    for name in ("mnn", "cv", "ridge"):
+        s = preds[name]
+        assert len(s["rmse"]) == 5 and len(s["nll"]) == 5
+        assert set(s["coverage"]) == {"50", "90"} and len(s["coverage"]["90"]) == 5
+        assert all(0.0 <= c <= 1.0 for c in s["coverage"]["50"] + s["coverage"]["90"])
+        assert s["min_ade"] <= s["ade"] + 1e-9 and s["min_fde"] <= s["fde"] + 1e-9
+    assert preds["mnn"]["modes"] == 6 and preds["cv"]["modes"] == 1
+    assert "by_behaviour" not in result  # NGSIM tracks carry no behaviour label
+
+
+def test_sequence_mnn_by_behaviour_on_a_dataset(tmp_path, capsys):
+    from roguesim import dataset
+
+    data = tmp_path / "data"
+    data.mkdir()
+    for episode in range(2):
+        table = dataset.synthetic_table(episode=episode, frames=220, n_vehicles=8, n_rogues=4, seed=episode)
+        dataset.write_episode(data, episode, table, {"seed": 5 + episode, "dt": 0.05}, "csv")
+    out = tmp_path / "seq.npz"
+    args = [
+        "train",
+        "--data",
+        str(data),
+        "--out",
+        str(out),
+        "--model",
+        "mnn",
+        "--hidden",
+        "4",
+        "--modes",
+        "2",
+    ]
+    assert main([*args, "--epochs", "2", "--test-fraction", "0.25", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["evaluate", "--data", str(data), "--weights", str(out), "--json", "--no-progress"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["predictors"]["mnn"]["modes"] == 2
+    assert set(result["by_behaviour"]) == {"zigzag"}
+    assert {"mnn", "cv", "ridge"} <= set(result["by_behaviour"]["zigzag"])
+    assert len(result["by_behaviour"]["zigzag"]["mnn"]) == 5

@@ -24,7 +24,8 @@ def add_parser(subparsers) -> None:
         "--weights",
         default="synthetic",
         metavar="W",
-        help="weights file, or a packaged name (synthetic, ngsim); default synthetic",
+        help="weights file, or a packaged name (synthetic, ngsim, synthetic-seq, ngsim-seq, ...); "
+        "default synthetic",
     )
     add_track_source_arguments(p)
     p.add_argument(
@@ -121,31 +122,52 @@ def evaluation_json(result, weights: str) -> str:
 
 def run(args: argparse.Namespace) -> int:
     """Load weights and data, pick the held-out tracks, evaluate, print (and plot)."""
-    from roguesim.predictor import load_weights
     from roguesim.predictor.protocol import evaluate, select_evaluation_tracks
+    from roguesim.predictor.seqmnn import SeqMNN
+    from roguesim.predictor.weights_io import load_model
 
     if args.plot:
         from roguesim.plots import check_plot_path
 
         check_plot_path(args.plot)
-    params = load_weights(args.weights)
-    tracks, _ = load_training_tracks(
-        args, verbose=False, min_duration=min_duration_of(params, args.min_duration)
-    )
-    chosen, subset = select_evaluation_tracks(params, tracks, args.test_fraction, args.seed)
+    params = load_model(args.weights)
+    recording = None
+    if isinstance(params, SeqMNN):
+        from roguesim.commands.train import load_recording
+
+        recording, _ = load_recording(args, min_duration=min_duration_of(params, args.min_duration))
+        tracks = recording.tracks
+    else:
+        tracks, _ = load_training_tracks(
+            args, verbose=False, min_duration=min_duration_of(params, args.min_duration)
+        )
+    chosen, subset = select_evaluation_tracks(params, tracks, args.test_fraction, args.seed)  # type: ignore[arg-type]
     from roguesim.predictor.plugins import load_predictor
 
     own = dict(load_predictor(spec) for spec in args.predictor)
     bar = _progress_bar(not args.no_progress)
     try:
-        result = evaluate(
-            params,
-            chosen,
-            allow_overlap=args.allow_overlap,
-            subset=subset,
-            predictors=own,
-            progress=None if bar is None else bar.step,
-        )
+        if recording is not None:
+            from roguesim.predictor.seqeval import evaluate_seq
+
+            result = evaluate_seq(
+                params,
+                recording,
+                chosen,
+                allow_overlap=args.allow_overlap,
+                subset=subset,
+                predictors=own,
+                progress=None if bar is None else bar.step,
+            )
+        else:
+            result = evaluate(
+                params,
+                chosen,
+                allow_overlap=args.allow_overlap,
+                subset=subset,
+                predictors=own,
+                progress=None if bar is None else bar.step,
+            )
     finally:
         if bar is not None:
             bar.close()
