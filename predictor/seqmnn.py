@@ -70,7 +70,9 @@ def forward(p: dict[str, np.ndarray], x: np.ndarray) -> tuple[np.ndarray, dict]:
     v_i[:, 0] = x[:, 0]
     for t in range(1, T):
         v_i[:, t] = a_i * x[:, t - 1] + (1.0 - a_i) * v_i[:, t - 1]
-    m = x @ p["W_i"] + v_i @ p["F_i"] + p["b_h"]  # (B, T, H)
+    F = x.shape[2]
+    # 2-D products: NumPy's stacked (3-D) matmul does not reach BLAS as well.
+    m = (x.reshape(B * T, F) @ p["W_i"] + v_i.reshape(B * T, F) @ p["F_i"] + p["b_h"]).reshape(B, T, -1)
     h = np.tanh(m)
     h0 = np.tanh(x[:, 0] @ (p["W_i"] + p["F_i"]) + p["b_h"])  # settled on the first sample
     v_h = np.empty_like(h)
@@ -107,7 +109,7 @@ def backward(p: dict[str, np.ndarray], cache: dict, dz: np.ndarray) -> dict[str,
     g["W_i"] = xf.T @ dmf + x[:, 0].T @ dm0
     g["F_i"] = v_i.reshape(B * T, -1).T @ dmf + x[:, 0].T @ dm0
     g["b_h"] = dmf.sum(axis=0) + dm0.sum(axis=0)
-    dvi_all = dm @ p["F_i"].T  # (B, T, F): direct gradient on each v_i(t)
+    dvi_all = (dmf @ p["F_i"].T).reshape(x.shape)  # direct gradient on each v_i(t)
     dvi = np.zeros_like(x[:, 0])
     da_i = np.zeros_like(a_i)
     for t in range(T - 1, 0, -1):
@@ -204,8 +206,8 @@ class FitSettings:
 
     hidden: int = 64
     modes: int = 6
-    batch: int = 256
-    lr: float = 2e-3
+    batch: int = 512
+    lr: float = 3e-3
     max_epochs: int = 60
     patience: int = 6
     mse_weight: float = 1.0
@@ -237,11 +239,15 @@ def fit(
     knots = y.shape[1]
     n_out = n_outputs(settings.modes, knots)
     p = init_params(x.shape[2], settings.hidden, n_out, settings.seed)
+    # Training runs in float32 (twice the speed of float64 here, tanh above all); the gradient
+    # is the same function (checked in float64 by tests/test_predictor_seqmnn.py).
+    x, y, x_val, y_val = (np.asarray(a, np.float32) for a in (x, y, x_val, y_val))
     # Mode means start spread apart along the road so that they do not all collapse on one path.
     if settings.modes > 1:
         spread = np.linspace(-1.0, 1.0, settings.modes)
         b = p["b_o"][: settings.modes * knots * 4].reshape(settings.modes, knots, 4)
         b[:, :, 0] = spread[:, None] * np.linspace(0.2, 1.0, knots)[None, :]
+    p = {k: a.astype(np.float32) for k, a in p.items()}
     m = {k: np.zeros_like(v) for k, v in p.items()}
     v = {k: np.zeros_like(v) for k, v in p.items()}
     b1, b2, eps = 0.9, 0.999, 1e-8
@@ -283,7 +289,8 @@ def fit(
             since += 1
         if since >= settings.patience or time.perf_counter() - started > settings.max_seconds:
             break
-    return FitResult(best[2], best[1], float(best[0]), trace, time.perf_counter() - started)
+    params = {k: a.astype(np.float64) for k, a in best[2].items()}
+    return FitResult(params, best[1], float(best[0]), trace, time.perf_counter() - started)
 
 
 def evaluate_loss(

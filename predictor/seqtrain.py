@@ -187,7 +187,16 @@ def train_seq(
     for H in settings.hidden:
         for K in settings.modes:
             fs = dataclasses.replace(settings.fit, hidden=int(H), modes=int(K))
-            res = fit(xs, ys, xv, yv, fs)
+            res = fit(
+                xs,
+                ys,
+                xv,
+                yv,
+                fs,
+                progress=lambda r: echo(
+                    f"    epoch {r['epoch']}: training loss {r['train_loss']:.4f}, validation {r['val_loss']:.4f}"
+                ),
+            )
             trials.append(
                 {
                     "hidden": H,
