@@ -26,13 +26,13 @@ def _errors(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
     return np.sum((pred - truth) ** 2, axis=2)  # (n, steps) squared displacement
 
 
-def rmse_at(pred: np.ndarray, truth: np.ndarray, steps: Sequence[int]) -> np.ndarray:
+def rmse_at(pred: np.ndarray, truth: np.ndarray, steps: Sequence[int] | np.ndarray) -> np.ndarray:
     """Field convention: sqrt(mean over windows of ||p_hat(t_k) - p(t_k)||^2) at each step k."""
     sq = _errors(pred, truth)
     return np.sqrt(np.mean(sq[:, np.asarray(steps) - 1], axis=0))
 
 
-def rmse_paper(pred: np.ndarray, truth: np.ndarray, steps: Sequence[int]) -> np.ndarray:
+def rmse_paper(pred: np.ndarray, truth: np.ndarray, steps: Sequence[int] | np.ndarray) -> np.ndarray:
     """The paper's formula: mean over windows of sqrt(mean over t <= t_k of ||p_hat - p||^2)."""
     sq = _errors(pred, truth)
     cum = np.cumsum(sq, axis=1)
@@ -92,7 +92,7 @@ def _log_density(point: np.ndarray, modes: np.ndarray, sigma: np.ndarray, probs:
     return top + np.log(np.sum(np.exp(logw - top[:, None]), axis=1))
 
 
-def nll_at(modes, sigma, probs, truth, steps: Sequence[int]) -> np.ndarray:
+def nll_at(modes, sigma, probs, truth, steps: Sequence[int] | np.ndarray) -> np.ndarray:
     """Mean negative log-likelihood (nats) of the true 2-D position at each step k (1-based)."""
     modes, sigma, truth = np.asarray(modes), np.asarray(sigma), np.asarray(truth)
     return np.array(
@@ -104,7 +104,14 @@ def nll_at(modes, sigma, probs, truth, steps: Sequence[int]) -> np.ndarray:
 
 
 def coverage_at(
-    modes, sigma, probs, truth, steps: Sequence[int], levels=(0.5, 0.9), samples: int = 200, seed: int = 0
+    modes,
+    sigma,
+    probs,
+    truth,
+    steps: Sequence[int] | np.ndarray,
+    levels=(0.5, 0.9),
+    samples: int = 200,
+    seed: int = 0,
 ) -> dict[str, list[float]]:
     """Share of windows whose true position lies in the predicted highest-density region of each level.
 

@@ -208,11 +208,12 @@ class FitSettings:
     modes: int = 6
     batch: int = 512
     lr: float = 3e-3
-    max_epochs: int = 60
+    max_epochs: int = 40
     patience: int = 6
+    halve_every: int = 8  # epochs between two halvings of the learning rate
     mse_weight: float = 1.0
     seed: int = 0
-    max_seconds: float = 600.0  # wall-clock bound on one fit (the best epoch so far is kept)
+    max_seconds: float = 900.0  # wall-clock bound on one fit (the best epoch so far is kept)
 
 
 @dataclass
@@ -259,7 +260,7 @@ def fit(
     since = 0
     for epoch in range(1, settings.max_epochs + 1):
         order = rng.permutation(n)
-        lr = settings.lr * (0.5 ** (epoch // 20))
+        lr = settings.lr * (0.5 ** (epoch // settings.halve_every))
         total, count = 0.0, 0
         for k in range(0, n, settings.batch):
             idx = order[k : k + settings.batch]

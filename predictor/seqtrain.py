@@ -116,11 +116,18 @@ def validation_split(
     unique = np.unique(groups)
     rng = np.random.default_rng(seed)
     if len(unique) >= 2:
-        n_val = min(max(int(round(fraction * len(unique))), 1), len(unique) - 1)
-        val_groups = set(rng.permutation(unique)[:n_val].tolist())
+        # Whole groups in a seeded order until they hold `fraction` of the samples (groups differ
+        # in size: NGSIM's recording windows hold from a dozen to hundreds of windows).
+        size = {g: sum(len(t) for t, gg in zip(tracks, groups) if gg == g) for g in unique.tolist()}
+        total = sum(size.values())
+        val_groups: set = set()
+        for g in rng.permutation(unique).tolist():
+            if len(val_groups) == len(unique) - 1 or sum(size[v] for v in val_groups) >= fraction * total:
+                break
+            val_groups.add(g)
         fit_t = [t for t, g in zip(tracks, groups) if g not in val_groups]
         val_t = [t for t, g in zip(tracks, groups) if g in val_groups]
-        return fit_t, val_t, f"{n_val} of {len(unique)} episodes / recording windows"
+        return fit_t, val_t, f"{len(val_groups)} of {len(unique)} episodes / recording windows"
     vehicles = sorted({t.vehicle for t in tracks})
     n_val = min(max(int(round(fraction * len(vehicles))), 1), len(vehicles) - 1)
     chosen = {vehicles[i] for i in rng.permutation(len(vehicles))[:n_val]}
@@ -135,7 +142,7 @@ def validation_split(
 class SeqSettings:
     """Everything that defines a sequence-MNN training run."""
 
-    hidden: tuple[int, ...] = (32, 64, 128)  # candidates, chosen by validation loss
+    hidden: tuple[int, ...] = (64, 128)  # candidates, chosen by validation loss
     modes: tuple[int, ...] = (6,)
     knot_s: float = 0.5
     seq_dt: float = 0.2
@@ -218,7 +225,8 @@ def train_seq(
         dataclasses.replace(fw.windows), np.concatenate([fw.seq, vw.seq])
     )  # references see every training window
     y_all = np.concatenate([y_fit, y_val])
-    refs = fit_references(all_w.seq, y_all, x_mean, x_scale, knots, dt)
+    penalty = choose_ridge_penalty(fw.seq, y_fit, vw.seq, y_val, x_mean, x_scale)
+    refs = fit_references(all_w.seq, y_all, x_mean, x_scale, knots, dt, penalty)
     recorded = settings.to_json()
     recorded.update(
         chosen={"hidden": fs.hidden, "modes": fs.modes},
@@ -246,25 +254,47 @@ def train_seq(
     )
 
 
-RIDGE_PENALTY = 1e-2  # relative to the mean squared standardised feature
+RIDGE_PENALTIES = (1e-3, 1e-2, 1e-1, 1.0, 10.0)  # relative to the mean squared standardised feature
+
+
+def _ridge_design(seq: np.ndarray, x_mean: np.ndarray, x_scale: np.ndarray) -> np.ndarray:
+    X = ((seq - x_mean) / x_scale).reshape(len(seq), -1)
+    return np.concatenate([X, np.ones((len(X), 1))], axis=1)
+
+
+def choose_ridge_penalty(seq, y, seq_val, y_val, x_mean, x_scale) -> float:  # noqa: ANN001
+    """The RIDGE_PENALTIES entry with the lowest validation error (metres squared, every knot)."""
+    X, Xv = _ridge_design(seq, x_mean, x_scale), _ridge_design(seq_val, x_mean, x_scale)
+    Y, Yv = y.reshape(len(y), -1), y_val.reshape(len(y_val), -1)
+    G, B = X.T @ X, X.T @ Y
+    errors = [
+        float(np.mean((Xv @ np.linalg.solve(G + lam * len(X) * np.eye(len(G)), B) - Yv) ** 2))
+        for lam in RIDGE_PENALTIES
+    ]
+    return float(RIDGE_PENALTIES[int(np.argmin(errors))])
 
 
 def fit_references(
-    seq: np.ndarray, y: np.ndarray, x_mean: np.ndarray, x_scale: np.ndarray, knots: Sequence[int], dt: float
+    seq: np.ndarray,
+    y: np.ndarray,
+    x_mean: np.ndarray,
+    x_scale: np.ndarray,
+    knots: Sequence[int],
+    dt: float,
+    penalty: float = 1e-2,
 ) -> dict:
     """The ridge on the same inputs (flattened sequence, with an intercept) and Gaussian spreads.
 
     cv_sigma / ridge_sigma (knots, 2): RMS of constant velocity's / the ridge's error per knot and
     axis on the training windows (a zero-mean Gaussian spread for their NLL and coverage).
     """
-    X = ((seq - x_mean) / x_scale).reshape(len(seq), -1)
-    X = np.concatenate([X, np.ones((len(X), 1))], axis=1)
+    X = _ridge_design(seq, x_mean, x_scale)
     Y = y.reshape(len(y), -1)
-    G = X.T @ X + RIDGE_PENALTY * len(X) * np.eye(X.shape[1])
+    G = X.T @ X + penalty * len(X) * np.eye(X.shape[1])
     coef = np.linalg.solve(G, X.T @ Y)
     resid = (Y - X @ coef).reshape(y.shape)
     return {
-        "seq_ridge": {"coef": coef.tolist()},
+        "seq_ridge": {"coef": coef.tolist(), "penalty": penalty},
         "cv_sigma": np.sqrt(np.mean(y**2, axis=0)).tolist(),
         "ridge_sigma": np.sqrt(np.mean(resid**2, axis=0)).tolist(),
         "knots": list(knots),
@@ -288,8 +318,7 @@ def interpolate_knots(values: np.ndarray, knots: Sequence[int], steps: int) -> n
 def ridge_predict(model: SeqMNN, sw: SeqWindows, steps: int) -> np.ndarray:
     """The stored ridge's positions (n, steps, 2) on these windows."""
     coef = np.asarray(model.references["seq_ridge"]["coef"])
-    X = ((sw.seq - model.x_mean) / model.x_scale).reshape(len(sw), -1)
-    X = np.concatenate([X, np.ones((len(X), 1))], axis=1)
+    X = _ridge_design(sw.seq, model.x_mean, model.x_scale)
     off = (X @ coef).reshape(len(X), len(model.knots), 2)
     w = sw.windows
     last = w.history[:, -1]

@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from roguesim.predictor import MNNParams, PredictorError, load_weights, save_weights, weights_io
-from roguesim.predictor.weights_io import FORMAT_VERSION
 
 
 def params() -> MNNParams:
@@ -84,7 +83,9 @@ def write_entries(path, **changes):
     [
         ({"format": "something-else"}, "not a roguesim MNN weights file"),
         ({"format": None}, "not a roguesim MNN weights file"),
-        ({"format_version": FORMAT_VERSION + 1}, f"format version {FORMAT_VERSION + 1} is not supported"),
+        ({"format_version": 7}, "format version 7 is not supported"),
+        # Version 3 is the sequence MNN: this reader names it and points to load_model.
+        ({"format_version": 3}, "format version 3 holds the sequence MNN"),
         ({"W_h": None}, "missing array 'W_h'"),
         ({"F_i": np.zeros((2, 5))}, r"array 'F_i' has shape \(2, 5\), expected \(2, 4\)"),
         ({"hidden_size": 0}, "hidden_size 0"),

@@ -123,13 +123,13 @@ def add_parser(subparsers) -> None:
         type=_int_list,
         default=None,
         metavar="H,H",
-        help="hidden sizes tried, the best by validation loss kept (32,64,128; --hidden H: just H)",
+        help="hidden sizes tried, the best by validation loss kept (64,128; --hidden H: just H)",
     )
     mnn.add_argument(
         "--modes", type=_int_list, default=None, metavar="K,K", help="modes tried, chosen by validation (6)"
     )
     mnn.add_argument(
-        "--max-seconds", type=float, default=None, metavar="S", help="wall-clock bound per fit (600)"
+        "--max-seconds", type=float, default=None, metavar="S", help="wall-clock bound per fit (900)"
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
@@ -271,60 +271,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def load_recording(args: argparse.Namespace, min_duration: float | None = None):
-    """The tracks of --ngsim FILE or --data DIR with every vehicle's rows (`predictor.seqtrain.Recording`),
-    what the sequence MNN's features are built from; and the source descriptions."""
-    import numpy as np
+    """`roguesim.recording.load_recording` for --ngsim FILE or --data DIR (--all-vehicles, --min-duration)."""
+    from roguesim.recording import load_recording as load
 
-    from roguesim.predictor.features import HIGHWAY_ROAD, NGSIM_ROAD, FrameTable
-    from roguesim.predictor.seqtrain import Recording
-
-    if args.ngsim:
-        from roguesim.predictor.ngsim import load_ngsim
-
-        md = args.min_duration if min_duration is None else min_duration
-        data = load_ngsim(args.ngsim, min_duration=md)
-        source = dict(data.provenance(), kind="ngsim", min_duration=md)
-        return Recording(data.table, data.tracks, NGSIM_ROAD), [source]
-    from roguesim.dataset import episode_tracks, list_episodes, read_episode
-
-    parts: dict[str, list] = {
-        k: [] for k in ("frame", "group", "vehicle", "x", "y", "vx", "vy", "lane", "length")
-    }
-    tracks = []
-    offset = 0
-    dt = None
-    for info in list_episodes(args.data):
-        table = read_episode(info)
-        dt = info.dt
-        vid = table.column("vehicle_id").to_numpy().astype(np.int64)
-        frame = table.column("frame").to_numpy().astype(np.int64)
-        order = np.lexsort((frame, vid))  # by vehicle, then frame: each track's rows contiguous
-        cols = {
-            "frame": frame,
-            "vehicle": vid,
-            **{c: table.column(c).to_numpy().astype(np.float64) for c in ("x", "y", "vx", "vy", "length")},
-            "lane": table.column("lane").to_numpy().astype(np.int64),
-        }
-        for name, values in cols.items():
-            parts[name].append(values[order])
-        parts["group"].append(np.full(len(order), info.index, np.int64))
-        key = vid[order] * (1 << 32) + frame[order]
-        for t in episode_tracks(table, info, rogue_only=not args.all_vehicles):
-            start = offset + int(
-                np.searchsorted(key, t.meta["vehicle_id"] * (1 << 32) + t.meta["first_frame"])
-            )
-            t.meta["rows"] = [start, start + len(t)]
-            tracks.append(t)
-        offset += len(order)
-    if not tracks or dt is None:
-        raise RoguesimError(
-            f"{args.data}: the dataset holds no {'' if args.all_vehicles else 'rogue '}vehicle tracks"
-        )
-    ft = FrameTable(**{k: np.concatenate(v) for k, v in parts.items()}, dt=float(dt))
-    source = {
-        "kind": "dataset",
-        "name": Path(args.data).name,
-        "rogue_only": not args.all_vehicles,
-        "tracks": len(tracks),
-    }
-    return Recording(ft, tracks, HIGHWAY_ROAD), [source]
+    md = getattr(args, "min_duration", None) if min_duration is None else min_duration
+    return load(ngsim=args.ngsim, data=args.data, all_vehicles=args.all_vehicles, min_duration=md)
