@@ -201,7 +201,8 @@ def train_seq(
                 yv,
                 fs,
                 progress=lambda r: echo(
-                    f"    epoch {r['epoch']}: training loss {r['train_loss']:.4f}, validation {r['val_loss']:.4f}"
+                    f"    epoch {r['epoch']}: training loss {r['train_loss']:.4f}, "
+                    f"validation {r['val_loss']:.4f}"
                 ),
             )
             trials.append(
