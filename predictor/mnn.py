@@ -94,13 +94,13 @@ class MNNParams:
     alpha_L: np.ndarray  # (O,)
     beta: np.ndarray  # (O,) output memory -> its own output neuron
     a: float  # activation range of the hidden tanh, in normalised units
-    norm_scale: np.ndarray | None = None  # (n_in,) input units; None: ones
+    norm_scale: np.ndarray = None  # type: ignore[assignment]  # (n_in,) input units; None: ones
     dt: float = 0.05  # seconds per sample of the data the network was trained on
     settings: dict = field(default_factory=dict)  # training settings (see predictor.train)
     provenance: dict = field(default_factory=dict)  # where the training data came from
     inputs: tuple[str, ...] = OWN_INPUTS  # names of the n_in inputs (predictor.context)
     horizon: tuple[int, ...] = ()  # "horizon" kind: the K horizon steps; () = the paper network
-    out_scale: np.ndarray | None = None  # (n_out,) output units; None: norm_scale (paper) or ones
+    out_scale: np.ndarray = None  # type: ignore[assignment]  # (n_out,) output units; None: norm_scale or ones
     references: dict = field(default_factory=dict)  # reference models fitted alongside (plain JSON)
 
     def __post_init__(self) -> None:
@@ -231,17 +231,20 @@ class MNNParams:
         # Drawn in this order so the paper network's initial weights stay what they always were.
         drawn = {name: rng.uniform(-init_scale, init_scale, size=shapes[name]) for name in PARAM_NAMES[:4]}
         zeros = {name: np.zeros(shapes[name]) for name in MEMORY_NAMES}
-        return cls(
+        arrays: dict[str, Any] = {
             **drawn,
             **zeros,
+            "norm_scale": None if norm_scale is None else np.asarray(norm_scale, float),
+            "out_scale": None if out_scale is None else np.asarray(out_scale, float),
+        }
+        return cls(
+            **arrays,
             a=a,
-            norm_scale=None if norm_scale is None else np.asarray(norm_scale, float),
             dt=dt,
             settings=dict(settings or {}),
             provenance=dict(provenance or {}),
             inputs=tuple(inputs),
             horizon=tuple(horizon),
-            out_scale=None if out_scale is None else np.asarray(out_scale, float),
         )
 
     def replace(self, **changes: Any) -> MNNParams:
@@ -277,7 +280,7 @@ class MNNState:
 
     __slots__ = ("data", "sizes")
 
-    def __init__(self, data: np.ndarray, sizes: tuple[int, int, int] | None = None) -> None:
+    def __init__(self, data: np.ndarray, sizes: tuple[int, ...] | None = None) -> None:
         data = np.asarray(data, dtype=np.float64)
         if sizes is None:  # the paper network: n_in = n_out = 2
             if data.ndim != 2 or data.shape[1] < 4 * N_IO + 2 or (data.shape[1] - 4 * N_IO) % 2:

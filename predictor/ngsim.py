@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import hashlib
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -175,6 +176,7 @@ def _read_columns(path: Path) -> tuple[dict[str, list[str]], int]:
         # field, as in a CSV written with its index column, does not count.
         tokens = first.replace(",", " ").split()
         has_header = bool(tokens) and any(ch.isalpha() for ch in tokens[0])
+        rows: Iterator[list[str]]
         if "," in first:
             rows = csv.reader(fh)
         else:
@@ -217,9 +219,12 @@ def _numbers(path: Path, name: str, values, first_line: int, integer: bool) -> n
         arr = np.array(values, dtype=np.float64)
     except ValueError:
         arr = None
-    ok = arr is not None and np.all(np.isfinite(arr))
     # Integers beyond 2**53 are not exact in float64 and would wrap in int64: refused.
-    if ok and (not integer or (np.all(arr == np.round(arr)) and np.all(np.abs(arr) < 2.0**53))):
+    if (
+        arr is not None
+        and np.all(np.isfinite(arr))
+        and (not integer or (np.all(arr == np.round(arr)) and np.all(np.abs(arr) < 2.0**53)))
+    ):
         return arr.astype(np.int64) if integer else arr
     for i, text in enumerate(values):  # find the first offending value to name it
         try:

@@ -35,7 +35,7 @@ def cv_score(
     tracks: Sequence[Track], settings: TrainSettings, groups: Sequence[int], folds: int = 4
 ) -> float:
     """Cross-validated RMSE [m] at the last horizon point, pooled over folds of whole groups."""
-    groups = np.asarray(groups)
+    groups = np.asarray(groups)  # type: ignore[assignment]
     ids = np.unique(groups)
     if len(ids) < 2:
         raise PredictorError("input selection: the training data hold fewer than 2 groups to fold over")
@@ -84,7 +84,7 @@ def select_context(
             trace.append({"context": list(trial), "cv_rmse": scores[name]})
         if not scores:
             break
-        name = min(scores, key=scores.get)
+        name = min(scores, key=lambda k: scores[k])
         if scores[name] > best * (1.0 - min_gain):
             break
         chosen, best = (*chosen, name), scores[name]

@@ -15,6 +15,7 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -165,7 +166,7 @@ class TrainSettings:
     @classmethod
     def paper(cls, **overrides) -> TrainSettings:
         """The paper's protocol: raw metres, eta = eta' = 4e-6, 1e5 epochs, vehicles outermost."""
-        base = dict(
+        base: dict[str, Any] = dict(
             eta=4e-6,
             eta_mem=4e-6,
             epochs=100_000,

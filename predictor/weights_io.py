@@ -116,7 +116,7 @@ def save_weights(params: MNNParams, path: str | os.PathLike) -> Path:
     )
     check_weights_path(path)
     with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-        np.savez_compressed(fh, **entries)
+        np.savez_compressed(fh, **entries)  # type: ignore[arg-type]
     return path
 
 
@@ -246,14 +246,14 @@ def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
             f"{where}: format version {version} is not supported (this version reads "
             f"{', '.join(map(str, READABLE_VERSIONS))})"
         )
-    H = _scalar(data, "hidden_size", where, int)
+    H = int(_scalar(data, "hidden_size", where, int))
     if not 1 <= H <= MAX_HIDDEN:
         raise PredictorError(f"{where}: hidden_size {H}, expected 1..{MAX_HIDDEN}")
     if "meta" not in data:
         raise PredictorError(f"{where}: missing entry 'meta'")
     if data["meta"].dtype.kind not in "US":
         raise PredictorError(f"{where}: entry 'meta' is not a string")
-    meta_text = _scalar(data, "meta", where, str)
+    meta_text = str(_scalar(data, "meta", where, str))
     try:
         meta = json.loads(meta_text)
     except (json.JSONDecodeError, RecursionError) as exc:
@@ -312,7 +312,7 @@ def load_weights(path_or_name: str | os.PathLike | None = None) -> MNNParams:
             raise PredictorError(f"{where}: {name} {arrays[name].tolist()} must be > 0")
     scalars = {}
     for name in ("a", "dt"):
-        value = _scalar(data, name, where, float)
+        value = float(_scalar(data, name, where, float))
         if not np.isfinite(value) or value <= 0.0:
             raise PredictorError(f"{where}: {name} = {value!r}, expected a positive number")
         scalars[name] = value
