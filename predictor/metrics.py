@@ -83,7 +83,7 @@ def min_fde(modes: np.ndarray, truth: np.ndarray) -> float:
     return float(np.mean(np.min(d, axis=1)))
 
 
-def _log_density(point: np.ndarray, modes: np.ndarray, sigma: np.ndarray, probs: np.ndarray) -> np.ndarray:
+def log_density(point: np.ndarray, modes: np.ndarray, sigma: np.ndarray, probs: np.ndarray) -> np.ndarray:
     """log of the mixture density at point (n, 2) of components modes/sigma (n, K, 2), probs (n, K)."""
     r = (point[:, None] - modes) / sigma
     comp = -0.5 * np.sum(r * r, axis=-1) - np.sum(np.log(sigma), axis=-1) - np.log(2.0 * np.pi)
@@ -97,7 +97,7 @@ def nll_at(modes, sigma, probs, truth, steps: Sequence[int] | np.ndarray) -> np.
     modes, sigma, truth = np.asarray(modes), np.asarray(sigma), np.asarray(truth)
     return np.array(
         [
-            -np.mean(_log_density(truth[:, k - 1], modes[:, :, k - 1], sigma[:, :, k - 1], probs))
+            -np.mean(log_density(truth[:, k - 1], modes[:, :, k - 1], sigma[:, :, k - 1], probs))
             for k in steps
         ]
     )
@@ -133,7 +133,7 @@ def coverage_at(
                 out[f"{round(100 * p)}"].append(float(np.mean(d2 <= -2.0 * np.log(1.0 - p))))
             continue
         level = np.empty(n)
-        f_true = _log_density(tr, mu, sg, probs)
+        f_true = log_density(tr, mu, sg, probs)
         for a in range(0, n, 2048):
             b = min(a + 2048, n)
             cum = np.cumsum(probs[a:b], axis=1)
@@ -142,7 +142,7 @@ def coverage_at(
             rows = np.arange(b - a)[:, None]
             z = mu[a:b][rows, comp] + sg[a:b][rows, comp] * rng.standard_normal((b - a, samples, 2))
             fz = np.stack(
-                [_log_density(z[:, s], mu[a:b], sg[a:b], probs[a:b]) for s in range(samples)], axis=1
+                [log_density(z[:, s], mu[a:b], sg[a:b], probs[a:b]) for s in range(samples)], axis=1
             )
             level[a:b] = np.mean(fz > f_true[a:b, None], axis=1)
         for p in levels:

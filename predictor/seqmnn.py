@@ -324,6 +324,9 @@ class SeqMNN:
     settings: dict = field(default_factory=dict)
     provenance: dict = field(default_factory=dict)
     references: dict = field(default_factory=dict)
+    # (knots, 2) factor on the predicted spread, fitted on the validation split after training
+    # (seqtrain.calibrate_spread); None: ones.
+    sigma_scale: np.ndarray = None  # type: ignore[assignment]
 
     kind = "seq"
 
@@ -343,6 +346,14 @@ class SeqMNN:
             or self.y_scale.shape != (len(self.knots), 2)
         ):
             raise PredictorError("sequence MNN: units do not match the feature set and knots")
+        scale = (
+            np.ones((len(self.knots), 2)) if self.sigma_scale is None else np.asarray(self.sigma_scale, float)
+        )
+        if scale.shape != (len(self.knots), 2) or not np.all((scale > 0) & np.isfinite(scale)):
+            raise PredictorError(
+                f"sequence MNN: sigma_scale shape {scale.shape}, expected positive ({len(self.knots)}, 2)"
+            )
+        object.__setattr__(self, "sigma_scale", scale)
 
     @property
     def hidden_size(self) -> int:
@@ -356,7 +367,7 @@ class SeqMNN:
         zs = [forward(self.params, x[k : k + 8192])[0] for k in range(0, len(x), 8192)]
         z = np.concatenate(zs) if zs else np.zeros((0, n_outputs(self.modes, len(self.knots))))
         mu, s, logits = split_outputs(z, self.modes, len(self.knots))
-        sigma = np.exp(np.clip(s, *LOG_SIGMA_RANGE)) * self.y_scale
+        sigma = np.exp(np.clip(s, *LOG_SIGMA_RANGE)) * self.y_scale * self.sigma_scale
         logits = logits - logits.max(axis=1, keepdims=True) if len(z) else logits
         probs = np.exp(logits)
         probs /= probs.sum(axis=1, keepdims=True)

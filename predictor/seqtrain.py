@@ -240,7 +240,7 @@ def train_seq(
     prov = dict(provenance or {})
     prov.setdefault("train_vehicles", sorted({t.vehicle for t in tracks}))
     prov.setdefault("dt", dt)
-    return SeqMNN(
+    model = SeqMNN(
         params=res.params,
         x_mean=x_mean,
         x_scale=x_scale,
@@ -253,6 +253,37 @@ def train_seq(
         provenance=prov,
         references=refs,
     )
+    scale = calibrate_spread(model, vw.seq, y_val)
+    model.settings["sigma_scale"] = scale.tolist()
+    return dataclasses.replace(model, sigma_scale=scale)
+
+
+SPREAD_GRID = np.exp(np.linspace(-1.0, 1.5, 26))  # factors e^-1 .. e^1.5 tried on the spread
+
+
+def calibrate_spread(model: SeqMNN, seq_val: np.ndarray, y_val: np.ndarray) -> np.ndarray:
+    """Per knot and axis the factor on the predicted spread with the lowest validation NLL (2-D).
+
+    The network is fitted on the training windows, so its spreads are too narrow on new ones;
+    the factors are chosen on the validation windows (two rounds of one axis at a time over
+    SPREAD_GRID). y_val (n, knots, 2): the validation truth beyond constant velocity, metres.
+    """
+    from roguesim.predictor.metrics import log_density
+
+    mu, sigma, probs = dataclasses.replace(model, sigma_scale=None).outputs(seq_val)
+    scale = np.ones((len(model.knots), 2))
+    for j in range(len(model.knots)):
+        for _ in range(2):
+            for axis in range(2):
+                best, best_nll = scale[j, axis], np.inf
+                for f in SPREAD_GRID:
+                    trial = scale[j].copy()
+                    trial[axis] = f
+                    nll = -np.mean(log_density(y_val[:, j], mu[:, :, j], sigma[:, :, j] * trial, probs))
+                    if nll < best_nll:
+                        best, best_nll = f, nll
+                scale[j, axis] = best
+    return scale
 
 
 RIDGE_PENALTIES = (1e-3, 1e-2, 1e-1, 1.0, 10.0)  # relative to the mean squared standardised feature

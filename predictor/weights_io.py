@@ -358,6 +358,7 @@ def save_model(model, path: str | os.PathLike) -> Path:
         x_mean=model.x_mean,
         x_scale=model.x_scale,
         y_scale=model.y_scale,
+        sigma_scale=model.sigma_scale,
         format=np.array(FORMAT_NAME),
         format_version=np.array(SEQ_FORMAT_VERSION, dtype=np.int64),
         dt=np.array(model.dt),
@@ -420,7 +421,11 @@ def _load_seq(path: Path, where: str, headers: dict):
             raise PredictorError(f"{where}: hidden_size {H}, expected 1..{MAX_HIDDEN}")
         F = len(FRAME_FEATURES)
         shapes = dict(
-            seq_shapes(F, H, n_outputs(modes, len(knots))), x_mean=(F,), x_scale=(F,), y_scale=(len(knots), 2)
+            seq_shapes(F, H, n_outputs(modes, len(knots))),
+            x_mean=(F,),
+            x_scale=(F,),
+            y_scale=(len(knots), 2),
+            sigma_scale=(len(knots), 2),
         )
         arrays = {}
         for name, shape in shapes.items():
@@ -437,14 +442,15 @@ def _load_seq(path: Path, where: str, headers: dict):
         dt = float(npz["dt"]) if "dt" in headers else float("nan")
     if not np.isfinite(dt) or dt <= 0:
         raise PredictorError(f"{where}: dt = {dt!r}, expected a positive number")
-    if np.any(arrays["x_scale"] <= 0) or np.any(arrays["y_scale"] <= 0):
-        raise PredictorError(f"{where}: x_scale and y_scale must be > 0")
+    if any(np.any(arrays[k] <= 0) for k in ("x_scale", "y_scale", "sigma_scale")):
+        raise PredictorError(f"{where}: x_scale, y_scale and sigma_scale must be > 0")
     try:
         return SeqMNN(
             params={n: arrays[n] for n in SEQ_PARAM_NAMES},
             x_mean=arrays["x_mean"],
             x_scale=arrays["x_scale"],
             y_scale=arrays["y_scale"],
+            sigma_scale=arrays["sigma_scale"],
             knots=tuple(knots),
             modes=modes,
             dt=dt,

@@ -189,3 +189,18 @@ def test_older_format_weights_still_load_through_load_model():
     params = load_model("synthetic")  # the packaged horizon network, format version 2
     assert params.kind == "horizon"
     assert load_model("ngsim-paper").kind == "paper"
+
+
+def test_spread_calibration_recovers_a_known_factor():
+    from roguesim.predictor.seqtrain import calibrate_spread
+
+    model = small_model(modes=1)
+    for name in ("W_h", "F_h", "b_o"):  # zero offsets, unit log-spread: sigma = y_scale = 0.5 m
+        model.params[name][:] = 0.0
+    rng = np.random.default_rng(3)
+    n = 3000
+    seq = rng.normal(size=(n, FeatureConfig().seq_steps, len(FRAME_FEATURES)))
+    y = rng.normal(size=(n, 3, 2)) * np.array([1.0, 0.25])  # twice / half the predicted 0.5 m
+    scale = calibrate_spread(model, seq, y)
+    np.testing.assert_allclose(scale[:, 0], 2.0, rtol=0.1)
+    np.testing.assert_allclose(scale[:, 1], 0.5, rtol=0.1)
