@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import json
 import time
 from pathlib import Path
 
@@ -44,8 +45,8 @@ NAMES = {
 }
 
 
-def fmt(values, digits: int = 2) -> str:
-    return " | ".join(f"{v:.{digits}f}" for v in values)
+def fmt(values, digits: int = 2, sep: str = " | ") -> str:
+    return sep.join(f"{v:.{digits}f}" for v in values)
 
 
 def rmse_table(scores: dict, order: list[str]) -> list[str]:
@@ -187,19 +188,48 @@ def main() -> None:
     ap.add_argument("--synthetic-weights", default="synthetic-seq")
     ap.add_argument("--ngsim-weights", default="ngsim-seq")
     ap.add_argument("--out", default=str(Path(__file__).resolve().parents[1] / "docs" / "results.md"))
+    ap.add_argument("--save", metavar="FILE.json", help="also write every figure computed")
+    ap.add_argument("--render", metavar="FILE.json", help="write the page from a --save file (no scoring)")
+    ap.add_argument(
+        "--reference",
+        nargs=2,
+        metavar=("SYNTHETIC.json", "NGSIM.json"),
+        help="the MLP reference's figures (benchmarks/seq_reference.py --json) for a table beside the MNN",
+    )
     args = ap.parse_args()
-    started = time.perf_counter()
-    syn = synthetic(args.heldout, args.synthetic_weights)
-    print(f"synthetic: {syn['windows']} windows ({syn['seconds']:.0f} s)", flush=True)
-    ng = ngsim_split(args.ngsim, args.ngsim_weights)
-    print(f"NGSIM split: {ng['windows']} windows", flush=True)
-    pooled = ngsim_folds(args.ngsim, args.ngsim_weights)
-    print(f"NGSIM folds: {pooled['windows']} windows ({time.perf_counter() - started:.0f} s)", flush=True)
-    write_page(Path(args.out), args, syn, ng, pooled)
+    if args.render:
+        figures = json.loads(Path(args.render).read_text())
+    else:
+        started = time.perf_counter()
+        syn = synthetic(args.heldout, args.synthetic_weights)
+        print(f"synthetic: {syn['windows']} windows ({syn['seconds']:.0f} s)", flush=True)
+        ng = ngsim_split(args.ngsim, args.ngsim_weights)
+        print(f"NGSIM split: {ng['windows']} windows", flush=True)
+        pooled = ngsim_folds(args.ngsim, args.ngsim_weights)
+        print(f"NGSIM folds: {pooled['windows']} windows ({time.perf_counter() - started:.0f} s)", flush=True)
+        figures = json.loads(json.dumps({"synthetic": syn, "ngsim": ng, "pooled": pooled}, default=float))
+        if args.save:
+            Path(args.save).write_text(json.dumps(figures))
+    refs = [json.loads(Path(p).read_text()) for p in args.reference] if args.reference else None
+    write_page(Path(args.out), figures["synthetic"], figures["ngsim"], figures["pooled"], refs)
     print(f"wrote {args.out}")
 
 
-def write_page(out: Path, args, syn: dict, ng: dict, pooled: dict) -> None:  # noqa: ANN001
+def reference_table(refs: list[dict]) -> list[str]:
+    """RMSE of the MLP reference beside the MNN, the ridge and CV on the same windows (both data sets)."""
+    lines = [
+        "| data | predictor | 1 s | 2 s | 3 s | 4 s | 5 s | 5 s / CV |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, r in zip(("synthetic", "NGSIM split"), refs):
+        for name in ("sequence MNN", "MLP reference", "ridge (same inputs)", "cv"):
+            lines.append(f"| {label} | {name} | {fmt(r[name])} | {r[name][-1] / r['cv'][-1]:.3f} |")
+        gap = np.asarray(r["sequence MNN"]) / np.asarray(r["MLP reference"])
+        lines.append(f"| {label} | gap MNN / MLP | {fmt(gap, 3)} | |")
+    return lines
+
+
+def write_page(out: Path, syn: dict, ng: dict, pooled: dict, refs: list[dict] | None) -> None:
     s, n = syn["scores"], ng["scores"]
     ratio = lambda a, b: np.asarray(a) / np.asarray(b)  # noqa: E731
     mnn_cv = ratio(s["mnn"]["rmse"], s["cv"]["rmse"])
@@ -224,8 +254,8 @@ def write_page(out: Path, args, syn: dict, ng: dict, pooled: dict) -> None:  # n
         ),
         (
             "NGSIM: below CV and the ridge at every horizon",
-            f"split: {fmt(ng_cv, 3)} x CV; pooled: {fmt(pr['mnn'] / pr['cv'], 3)} x CV, "
-            f"{fmt(pr['mnn'] / pr['ridge'], 3)} x ridge",
+            f"split: {fmt(ng_cv, 3, ' / ')} x CV; pooled: {fmt(pr['mnn'] / pr['cv'], 3, ' / ')} x CV, "
+            f"{fmt(pr['mnn'] / pr['ridge'], 3, ' / ')} x ridge",
             bool(
                 np.all(ng_cv < 1)
                 and np.all(np.asarray(n["mnn"]["rmse"]) < np.asarray(n["ridge"]["rmse"]))
@@ -240,7 +270,11 @@ def write_page(out: Path, args, syn: dict, ng: dict, pooled: dict) -> None:  # n
         ),
         ("Synthetic: minFDE_K <= 1.3 m", f"{s['mnn']['min_fde']:.2f} m", s["mnn"]["min_fde"] <= 1.3),
         ("Synthetic: NLL at 5 s <= 2.0 nats", f"{s['mnn']['nll'][-1]:.2f}", s["mnn"]["nll"][-1] <= 2.0),
-        ("Synthetic: 90 % coverage 0.87-0.93", fmt(cov90), all(0.87 <= c <= 0.93 for c in cov90)),
+        (
+            "Synthetic: 90 % coverage 0.87-0.93 (1..5 s)",
+            fmt(cov90, 3, " / "),
+            all(0.87 <= c <= 0.93 for c in cov90),
+        ),
         (
             "NGSIM: NLL at 5 s >= 0.5 nats below CV's",
             f"split {n['cv']['nll'][-1] - n['mnn']['nll'][-1]:.2f}; pooled "
@@ -322,6 +356,19 @@ def write_page(out: Path, args, syn: dict, ng: dict, pooled: dict) -> None:  # n
     for k in ("mnn", "ridge", "kalman_cv", "cv"):
         nl = f"{pooled['nll5'][k]:.2f}" if k in pooled["nll5"] else ""
         lines.append(f"| {NAMES[k]} | {fmt(pr[k])} | {pr[k][-1] / pr['cv'][-1]:.3f} | {nl} |")
+    if refs:
+        lines += [
+            "",
+            "## The reference: an MLP on the same inputs",
+            "",
+            "`python benchmarks/seq_reference.py --weights synthetic-seq --train-data DIR/large --test-data",
+            "DIR/heldout` and `... --weights ngsim-seq --ngsim us101-dev.csv`: scikit-learn's",
+            f"`MLPRegressor` ({refs[0]['mlp']}, early stopping) on the flattened, standardised feature",
+            "sequences of the same training windows, targets the same knots; scored on the same held-out",
+            "windows.",
+            "",
+            *reference_table(refs),
+        ]
     lines += ["", MARKER, ""]
     kept = ""
     if out.is_file():

@@ -38,6 +38,9 @@ def main() -> None:
     ap.add_argument("--ngsim", help="NGSIM file (the weights' split decides train and test)")
     ap.add_argument("--hidden", default="256,256", help="MLP layers (256,256)")
     ap.add_argument("--train-stride", type=int, default=0, help="frames between training windows (0.2 s)")
+    ap.add_argument(
+        "--json", metavar="FILE", help="also write the RMSE of every row (results_tables.py reads it)"
+    )
     args = ap.parse_args()
     from sklearn.neural_network import MLPRegressor
 
@@ -95,6 +98,13 @@ def main() -> None:
         print(f"{name:<22}" + "".join(f"{v:7.2f}" for v in r[name]) + f"   {ratio}")
     gap = r["sequence MNN"] / r["MLP reference"]
     print(f"{'gap MNN / MLP':<22}" + "".join(f"{v:7.3f}" for v in gap))
+    if args.json:
+        import json
+
+        out = {name: v.tolist() for name, v in r.items()}
+        out.update(windows=len(w), mlp=args.hidden, seconds=round(seconds, 1))
+        with open(args.json, "w") as fh:
+            json.dump(out, fh)
 
 
 if __name__ == "__main__":
