@@ -96,10 +96,7 @@ def nll_at(modes, sigma, probs, truth, steps: Sequence[int] | np.ndarray) -> np.
     """Mean negative log-likelihood (nats) of the true 2-D position at each step k (1-based)."""
     modes, sigma, truth = np.asarray(modes), np.asarray(sigma), np.asarray(truth)
     return np.array(
-        [
-            -np.mean(log_density(truth[:, k - 1], modes[:, :, k - 1], sigma[:, :, k - 1], probs))
-            for k in steps
-        ]
+        [-np.mean(log_density(truth[:, k - 1], modes[:, :, k - 1], sigma[:, :, k - 1], probs)) for k in steps]
     )
 
 
