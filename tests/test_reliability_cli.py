@@ -103,7 +103,7 @@ def make_inputs(d: Path) -> None:
     weights_variant(d / "w-inf.npz", F_h=np.full((3, 2), -np.inf))
     weights_variant(d / "w-alpha.npz", alpha_h=np.array([0.0, 1.5, 0.2]))
     weights_variant(d / "w-beta.npz", beta=np.array([-0.25, 0.5]))
-    weights_variant(d / "w-version.npz", format_version=np.int64(3))
+    weights_variant(d / "w-version.npz", format_version=np.int64(7))  # 3 is the sequence MNN's format
     # Datasets.
     (d / "ds-empty").mkdir()
     (d / "ds-other-files").mkdir()
@@ -228,7 +228,7 @@ CASES = [
     _weights("inf", "w-inf.npz", "array 'F_h' has a non-finite value -inf"),
     _weights("alpha-outside", "w-alpha.npz", "alpha_h[1] = 1.5 is outside [0, 1]"),
     _weights("beta-outside", "w-beta.npz", "beta[0] = -0.25 is outside [0, 1]"),
-    _weights("newer-version", "w-version.npz", "format version 3 is not supported"),
+    _weights("newer-version", "w-version.npz", "format version 7 is not supported"),
     Case(
         "weights-unknown-name",
         ("evaluate", "--weights", "nonexistent", "--ngsim", "{d}/good.csv"),
