@@ -289,7 +289,7 @@ def _compiled_cv() -> Callable:
     return numba.njit(nogil=True, cache=True)(_first_conflicts_cv_loop)
 
 
-def _first_conflicts_cv_loop(a_paths, a_head, half_a, b_pos, b_vel, b_head, half_b, times, exclude, out):  # noqa: ANN001
+def _first_conflicts_cv_loop(a_paths, a_head, half_a, b_pos, b_vel, b_head, half_b, times, exclude, out):
     """The three filters of `_first_conflicts_numpy` as loops, b at constant velocity (its point k is
     b_pos + b_vel * times[k]), stopping at each pair's first hit and skipping ahead while the two
     are far apart; writes (a, b, k) rows to `out` and returns their number."""
@@ -487,7 +487,7 @@ def _compiled_live() -> tuple[Callable, Callable]:
     return jit(_live_prepare), jit(_live_search)
 
 
-def _live_prepare(paths, use, own, b_pos, b_vel, b_head, b_dims, sel, step):  # noqa: ANN001, ANN202
+def _live_prepare(paths, use, own, b_pos, b_vel, b_head, b_dims, sel, step):
     """The selected rows (sel) and their steps from the vehicle's position (path_headings' np.diff),
     x and y steps in two planes of `step` (2, n, K); their number, or -1 / -2 if the a or b inputs
     hold a non-finite value, -3 if `own` names a row beyond b."""
@@ -525,9 +525,9 @@ def _live_prepare(paths, use, own, b_pos, b_vel, b_head, b_dims, sel, step):  # 
     return n_a
 
 
-def _live_search(
+def _live_search(  # noqa: C901  (a numba kernel: one fused loop, held equal to its NumPy reference)
     paths, sel, own, step, heading, b_pos, b_vel, b_head, b_dims, times, margin, min_step, out_i, out_f
-):  # noqa: ANN001, ANN202
+):
     """`_first_conflicts_cv_loop` for the live case, path by path (so hits come out in (a, b)
     order, no sort), with shortcuts that skip only times where that loop finds no conflict:
     - while two bodies are far apart, skip ahead by the distance over a bound on how fast it can

@@ -139,7 +139,7 @@ def _columns(names: tuple[str, ...]) -> np.ndarray:
 _PW_BLOCK = 128  # NumPy's pairwise-summation block (PW_BLOCKSIZE in its loops_utils.h)
 
 
-def _context_kernel(x, lane, vx, rows, cols, out):  # noqa: ANN001, ANN202
+def _context_kernel(x, lane, vx, rows, cols, out):  # noqa: C901  (numba kernel, held equal to its reference)
     """The arithmetic of `frame_context` as loops; cols: output column of each CONTEXT_NAMES entry
     (-1: not wanted). False if a row is out of range (negative rows count from the end, as NumPy's
     indices do).

@@ -36,7 +36,7 @@ BACKENDS = ("numba", "numpy")
 
 def _rollout_kernel(
     W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, scale, state, origin, out, offsets
-):  # noqa: E501
+):
     """out (n, steps + 1, 2): origin, then origin + cumulative sum of the fed-back roll-out.
 
     `offsets` = start columns of (n_i, v_i, n_h, v_h, n_L, v_L) in a state row. Vehicles are the
@@ -189,7 +189,7 @@ def _plan(params: MNNParams) -> _Plan:
     return plan
 
 
-def _memory_kernel(table, flat, u, norm_scale, alpha_i, alpha_h, alpha_L, offsets, x, nvi, nvh, nvl):  # noqa: ANN001, ANN202
+def _memory_kernel(table, flat, u, norm_scale, alpha_i, alpha_h, alpha_L, offsets, x, nvi, nvh, nvl):
     """Normalised inputs x and the new memories (eq. 1 of each layer) of the rows table[flat];
     False (nothing written) if an index is outside the table."""
     for r in range(flat.shape[0]):
@@ -219,7 +219,7 @@ def _memory_kernel(table, flat, u, norm_scale, alpha_i, alpha_h, alpha_L, offset
     return True
 
 
-def _store_kernel(table, flat, x, nvi, nh, nvh, p_h, p_v, beta, nvl, offsets):  # noqa: ANN001, ANN202
+def _store_kernel(table, flat, x, nvi, nh, nvh, p_h, p_v, beta, nvl, offsets):
     """Write the new state rows: n_L = (n_h W_h + v_h F_h) + beta v_L from the two products given."""
     n_in, H, n_out = x.shape[1], nh.shape[1], nvl.shape[1]
     o_ni, o_vi, o_nh, o_vh, o_nl, o_vl = (
@@ -309,7 +309,7 @@ def _horizon_plan(horizon: tuple[int, ...], steps: int) -> tuple[np.ndarray, ...
     return lo.astype(np.int64), hi.astype(np.int64), 1.0 - frac, frac, k
 
 
-def _horizon_kernel(table, flat, o_nl, out_scale, u_last, origin, lo, hi, keep, frac, k, out):  # noqa: ANN001, ANN202
+def _horizon_kernel(table, flat, o_nl, out_scale, u_last, origin, lo, hi, keep, frac, k, out):
     """out (n, steps + 1, 2): origin, then origin + (interpolated excess + k * u_last), from the
     outputs n_L of rows table[flat] in metres (n_L * out_scale), in mnn.horizon_offsets' order of
     operations; False (nothing written) if an index is outside the table."""

@@ -176,7 +176,7 @@ def train_reference(
     )  # fmt: skip
 
 
-def _train_targets_kernel(
+def _train_targets_kernel(  # noqa: C901  (numba kernel, held equal to the NumPy rule)
     W_i,
     F_i,
     W_h,
@@ -325,7 +325,7 @@ def _tanh(z):
 """
 
 
-def _kernel_source(H: int) -> str:
+def _kernel_source(H: int) -> str:  # noqa: C901  (writes one unrolled kernel per hidden size)
     """Python source of the learning-rule kernel unrolled for H hidden neurons."""
     P, J = range(2), range(H)  # input/output index p (2 of each), hidden index j
     lines: list[str] = []

@@ -15,6 +15,7 @@ import sys
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -33,10 +34,10 @@ HIDDEN_ERRORS = ("normalised", "metric")
 _CHUNK_UPDATES = 2_000_000
 
 
-MODELS = ("paper", "horizon")
+MODELS = ("paper", "horizon", "mnn")  # mnn: the sequence MNN (predictor.seqmnn, seqtrain)
 
 
-def _opt(default, help: str, choices: tuple | None = None, **extra):  # noqa: A002 - argparse's name
+def _opt(default, help: str, choices: tuple | None = None, **extra):
     """A settings field with the help text (and choices) the `train` CLI is built from."""
     meta = {"help": help, **extra}
     if choices is not None:
@@ -52,7 +53,12 @@ class TrainSettings:
     `TrainSettings.for_model("horizon")` gives the horizon network's.
     """
 
-    model: str = _opt("paper", "network: paper (2-6-2, one step, rolled out) or horizon", MODELS)
+    model: str = _opt(
+        "paper",
+        "network: paper (2-6-2, one step, rolled out), horizon, or mnn (the sequence MNN: neighbours, "
+        "memory neurons over 3 s, K modes with spread; trained by Adam)",
+        MODELS,
+    )
     context: tuple[str, ...] = _opt(
         (), "horizon network: traffic-context inputs, comma separated (predictor.context)", sequence=True
     )
@@ -160,7 +166,7 @@ class TrainSettings:
     @classmethod
     def paper(cls, **overrides) -> TrainSettings:
         """The paper's protocol: raw metres, eta = eta' = 4e-6, 1e5 epochs, vehicles outermost."""
-        base = dict(
+        base: dict[str, Any] = dict(
             eta=4e-6,
             eta_mem=4e-6,
             epochs=100_000,

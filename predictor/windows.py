@@ -85,6 +85,7 @@ def make_windows(
         fut.append(w[:, h:])
         index.append(np.full(w.shape[0], i, dtype=np.int64))
         if with_context:
+            assert track.context is not None  # with_context: every track has one
             c = np.lib.stride_tricks.sliding_window_view(track.context, span, axis=0)[::stride]
             ctx.append(np.moveaxis(c, -1, 1)[:, :h])
     if not hist:

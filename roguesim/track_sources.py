@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from roguesim.errors import RoguesimError
 
@@ -60,3 +61,11 @@ def load_training_tracks(
             min_duration = args.min_duration
         return load_tracks("ngsim", args.ngsim, min_duration, verbose=verbose)
     return load_tracks("dataset", args.data, 0.0, rogue_only=not args.all_vehicles)
+
+
+def load_recording(args: argparse.Namespace, min_duration: float | None = None) -> Any:
+    """`roguesim.recording.load_recording` for --ngsim FILE or --data DIR (--all-vehicles, --min-duration)."""
+    from roguesim.recording import load_recording as load
+
+    md = getattr(args, "min_duration", None) if min_duration is None else min_duration
+    return load(ngsim=args.ngsim, data=args.data, all_vehicles=args.all_vehicles, min_duration=md)

@@ -84,7 +84,7 @@ CASES = [
     _weights("inf", "w-inf.npz", "array 'F_h' has a non-finite value -inf"),
     _weights("alpha-outside", "w-alpha.npz", "alpha_h[1] = 1.5 is outside [0, 1]"),
     _weights("beta-outside", "w-beta.npz", "beta[0] = -0.25 is outside [0, 1]"),
-    _weights("newer-version", "w-version.npz", "format version 3 is not supported"),
+    _weights("newer-version", "w-version.npz", "format version 7 is not supported"),
     Case(
         "weights-unknown-name",
         ("evaluate", "--weights", "nonexistent", "--ngsim", "{d}/good.csv"),

@@ -93,7 +93,7 @@ def make_inputs(d: Path) -> None:
     weights_variant(d / "w-inf.npz", F_h=np.full((3, 2), -np.inf))
     weights_variant(d / "w-alpha.npz", alpha_h=np.array([0.0, 1.5, 0.2]))
     weights_variant(d / "w-beta.npz", beta=np.array([-0.25, 0.5]))
-    weights_variant(d / "w-version.npz", format_version=np.int64(3))
+    weights_variant(d / "w-version.npz", format_version=np.int64(7))  # 3 is the sequence MNN's format
     # Datasets.
     (d / "ds-empty").mkdir()
     (d / "ds-other-files").mkdir()

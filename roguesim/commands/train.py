@@ -3,8 +3,16 @@
 from __future__ import annotations
 
 import argparse
+import sys
+from typing import Any
 
-from roguesim.track_sources import NGSIM_MIN_DURATION, add_track_source_arguments, load_training_tracks
+from roguesim.errors import RoguesimError
+from roguesim.track_sources import (
+    NGSIM_MIN_DURATION,
+    add_track_source_arguments,
+    load_recording,
+    load_training_tracks,
+)
 
 
 def _field_type(f) -> type:
@@ -101,8 +109,86 @@ def add_parser(subparsers) -> None:
         "overlaps a test window in time) (vehicle)",
     )
     add_settings_arguments(p)
+    mnn = p.add_argument_group("--model mnn (the sequence MNN)")
+    mnn.add_argument(
+        "--hidden-choices",
+        type=_int_list,
+        default=None,
+        metavar="H,H",
+        help="hidden sizes tried, the best by validation loss kept (64,128; --hidden H: just H)",
+    )
+    mnn.add_argument(
+        "--modes", type=_int_list, default=None, metavar="K,K", help="modes tried, chosen by validation (6)"
+    )
+    mnn.add_argument(
+        "--max-seconds", type=float, default=None, metavar="S", help="wall-clock bound per fit (900)"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
+
+
+def _int_list(text: str) -> tuple[int, ...]:
+    try:
+        values = tuple(int(part) for part in text.split(",") if part.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected integers separated by commas, got {text!r}") from None
+    if not values or min(values) < 1:
+        raise argparse.ArgumentTypeError(f"expected positive integers, got {text!r}")
+    return values
+
+
+def seq_settings_from_args(args: argparse.Namespace):
+    """The `SeqSettings` of `--model mnn` (hidden candidates, modes, epochs, seed, time bound)."""
+    import dataclasses
+
+    from roguesim.predictor.seqtrain import SeqSettings
+
+    base = SeqSettings()
+    hidden = args.hidden_choices or ((args.hidden,) if getattr(args, "hidden", None) else base.hidden)
+    changes: dict[str, Any] = {"seed": int(args.seed or 0)}
+    if getattr(args, "epochs", None):
+        changes["max_epochs"] = int(args.epochs)
+    if args.max_seconds:
+        changes["max_seconds"] = float(args.max_seconds)
+    fit = dataclasses.replace(base.fit, **changes)
+    return dataclasses.replace(base, hidden=tuple(hidden), modes=tuple(args.modes or base.modes), fit=fit)
+
+
+def run_seq(args: argparse.Namespace) -> int:
+    """`train --model mnn`: split, train the sequence MNN with its references, save (format 3)."""
+    from roguesim.predictor.protocol import split_tracks, track_fingerprint
+    from roguesim.predictor.seqtrain import train_seq
+    from roguesim.predictor.weights_io import save_model
+
+    settings = seq_settings_from_args(args)
+    recording, sources = load_recording(args)
+    seed = int(args.seed or 0)
+    train, test = split_tracks(recording.tracks, args.split, args.test_fraction, seed)
+    if not train:
+        raise RoguesimError(f"test fraction {args.test_fraction:g} leaves no training vehicle")
+    provenance = {
+        "sources": sources,
+        "split": {
+            "unit": args.split,
+            "test_fraction": float(args.test_fraction),
+            "seed": seed,
+            "n_train_vehicles": len({t.vehicle for t in train}),
+            "n_test_vehicles": len({t.vehicle for t in test}),
+        },
+        "train_vehicles": sorted({t.vehicle for t in train}),
+        "test_vehicles": sorted({t.vehicle for t in test}),
+        "train_fingerprints": sorted({track_fingerprint(t) for t in train}),
+    }
+    echo = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
+    model = train_seq(recording, train, settings, provenance=provenance, echo=echo)
+    path = save_model(model, args.out)
+    chosen, split = model.settings["chosen"], provenance["split"]
+    print(
+        f"wrote {path}: sequence MNN, hidden {chosen['hidden']}, {chosen['modes']} modes, "
+        f"{model.settings['seconds']:.1f} s of training on {split['n_train_vehicles']} vehicles "
+        f"({split['n_test_vehicles']} held out)"
+    )
+    return 0
 
 
 def run(args: argparse.Namespace) -> int:
@@ -112,6 +198,8 @@ def run(args: argparse.Namespace) -> int:
     from roguesim.predictor.weights_io import check_weights_path
 
     check_weights_path(args.out)  # before loading and training, not after
+    if args.model == "mnn":
+        return run_seq(args)
 
     settings = settings_from_args(args)
     tracks, sources = load_training_tracks(args)
