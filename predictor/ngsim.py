@@ -244,25 +244,25 @@ def _numbers(path: Path, name: str, values, first_line: int, integer: bool) -> n
     raise PredictorError(f"{path}: column {name!r} could not be read")  # pragma: no cover
 
 
-def load_ngsim(
-    path: str | os.PathLike, *, min_duration: float = 8.0, location: str | None = None
-) -> NGSIMData:
-    """Read an NGSIM trajectory file into tracks; parts shorter than min_duration s are skipped."""
-    path = Path(path)
+def _read_file(path: Path) -> tuple[dict, int]:
+    """The file's needed columns and first data line, with read errors as one-line PredictorErrors."""
     if not path.is_file():
         raise PredictorError(f"NGSIM file {path} does not exist")
     try:
-        columns, first_line = _read_columns(path)
+        return _read_columns(path)
     except UnicodeDecodeError as exc:
         bad = exc.object[exc.start : exc.start + 1]
         raise PredictorError(f"{path}: not a text file (byte {bad!r} is not UTF-8)") from None
     except csv.Error as exc:
         raise PredictorError(f"{path}: malformed CSV ({exc})") from None
+
+
+def _parse_columns(path: Path, columns: dict, first_line: int) -> dict[str, np.ndarray]:
+    """The columns as arrays (feet converted where used later), defaults for absent optional ones."""
     vehicle = _numbers(path, "Vehicle_ID", columns["Vehicle_ID"], first_line, integer=True)
     frame = _numbers(path, "Frame_ID", columns["Frame_ID"], first_line, integer=True)
     local_x = _numbers(path, "Local_X", columns["Local_X"], first_line, integer=False)
     local_y = _numbers(path, "Local_Y", columns["Local_Y"], first_line, integer=False)
-    has_lane = "Lane_ID" in columns
     n_rows = len(vehicle)
 
     def optional(name: str, integer: bool, default: float) -> np.ndarray:
@@ -275,7 +275,7 @@ def load_ngsim(
     vclass = optional("v_Class", True, 0)
     speed = optional("v_Vel", False, np.nan) * FEET  # NaN: no v_Vel column
     loc_names = np.array([s.strip() for s in columns.get("Location", [""] * len(vehicle))])
-    cols = {
+    return {
         "vehicle": vehicle,
         "frame": frame,
         "local_x": local_x,
@@ -286,18 +286,28 @@ def load_ngsim(
         "vclass": vclass,
         "speed": speed,
     }
-    if location is not None:
-        keep = loc_names == location
-        if not np.any(keep):
-            found = ", ".join(sorted(set(loc_names.tolist())))
-            raise PredictorError(f"{path}: column 'Location' has no value {location!r} (found: {found})")
-        cols = {k: v[keep] for k, v in cols.items()}
-    rows = int(cols["vehicle"].size)
+
+
+def _select_location(path: Path, cols: dict[str, np.ndarray], location: str | None) -> dict[str, np.ndarray]:
+    """The rows of one Location (all rows when location is None); refuses a value not in the file."""
+    if location is None:
+        return cols
+    keep = cols["loc"] == location
+    if not np.any(keep):
+        found = ", ".join(sorted(set(cols["loc"].tolist())))
+        raise PredictorError(f"{path}: column 'Location' has no value {location!r} (found: {found})")
+    return {k: v[keep] for k, v in cols.items()}
+
+
+def _sort_rows(
+    cols: dict[str, np.ndarray],
+) -> tuple[dict[str, np.ndarray], np.ndarray, np.ndarray, np.ndarray, int]:
+    """Rows sorted by (location, vehicle, frame), repeated rows dropped, with positions in metres."""
     locations, loc_code = np.unique(cols["loc"], return_inverse=True)
     order = np.lexsort((cols["frame"], cols["vehicle"], loc_code))
     cols = {k: v[order] for k, v in cols.items()}
     loc_code = loc_code[order]
-    vehicle, frame, lane_id = cols["vehicle"], cols["frame"], cols["lane"]
+    vehicle, frame = cols["vehicle"], cols["frame"]
     positions = np.stack([cols["local_y"], cols["local_x"]], axis=1) * FEET
     same = (np.diff(loc_code) == 0) & (np.diff(vehicle) == 0)
     duplicate = np.concatenate([[False], same & (np.diff(frame) == 0)])
@@ -306,34 +316,48 @@ def load_ngsim(
         keep = ~duplicate
         cols = {k: v[keep] for k, v in cols.items()}
         loc_code, positions = loc_code[keep], positions[keep]
-        vehicle, frame, lane_id = cols["vehicle"], cols["frame"], cols["lane"]
-    # A new part starts at a new vehicle (or location) or wherever Frame_ID does not advance by 1.
+    return cols, locations, loc_code, positions, n_duplicates
+
+
+def _part_starts(cols: dict[str, np.ndarray], loc_code: np.ndarray) -> np.ndarray:
+    """True where a track part starts: a new vehicle (or location) or a Frame_ID not advancing by 1."""
+    vehicle, frame = cols["vehicle"], cols["frame"]
     new_vehicle = np.concatenate([[True], (np.diff(loc_code) != 0) | (np.diff(vehicle) != 0)])
-    new_part = new_vehicle | np.concatenate([[True], np.diff(frame) != 1])
-    bounds = np.flatnonzero(np.concatenate([new_part, [True]]))
-    # Traffic context from the other vehicles of the same frame (the file's Preceding/Following
-    # columns are often 0, so neighbours are found from Frame_ID, Lane_ID and position).
-    context = None
-    if has_lane and len(vehicle):
-        vx = track_speeds(positions[:, 0], NGSIM_DT, new_part)
-        context = frames_context(frame, positions[:, 0], lane_id, vx, CONTEXT_NAMES, group=loc_code)
-    # Every kept row, for the sequence MNN's features (predictor.features): velocities are backward
-    # position differences (the own input's quantity), as the context's speeds.
-    table = FrameTable(
-        frame=frame,
+    return new_vehicle | np.concatenate([[True], np.diff(frame) != 1])
+
+
+def _frame_table(
+    cols: dict[str, np.ndarray], loc_code: np.ndarray, positions: np.ndarray, new_part: np.ndarray
+) -> FrameTable:
+    """Every kept row as a FrameTable, velocities from backward position differences."""
+    # Backward differences are the own input's quantity, as the context's speeds.
+    return FrameTable(
+        frame=cols["frame"],
         group=loc_code.astype(np.int64),
-        vehicle=vehicle,
+        vehicle=cols["vehicle"],
         x=positions[:, 0],
         y=positions[:, 1],
         vx=track_speeds(positions[:, 0], NGSIM_DT, new_part),
         vy=track_speeds(positions[:, 1], NGSIM_DT, new_part),
-        lane=lane_id,
+        lane=cols["lane"],
         length=cols["length"],
         dt=NGSIM_DT,
     )
-    # A track of N samples counts as N * dt seconds (30 samples = "3 s"), as windows do.
-    min_samples = max(int(np.ceil(min_duration / NGSIM_DT - 1e-9)), 2)
-    name = path.name
+
+
+def _cut_tracks(
+    name: str,
+    cols: dict[str, np.ndarray],
+    locations: np.ndarray,
+    loc_code: np.ndarray,
+    positions: np.ndarray,
+    new_part: np.ndarray,
+    context: np.ndarray | None,
+    min_samples: int,
+) -> tuple[list[Track], int]:
+    """One Track per part of at least min_samples rows, and how many shorter parts were skipped."""
+    vehicle, frame = cols["vehicle"], cols["frame"]
+    bounds = np.flatnonzero(np.concatenate([new_part, [True]]))
     several = len(locations) > 1
     tracks: list[Track] = []
     skipped = 0
@@ -365,6 +389,34 @@ def load_ngsim(
                 context_names=CONTEXT_NAMES if context is not None else (),
             )
         )
+    return tracks, skipped
+
+
+def load_ngsim(
+    path: str | os.PathLike, *, min_duration: float = 8.0, location: str | None = None
+) -> NGSIMData:
+    """Read an NGSIM trajectory file into tracks; parts shorter than min_duration s are skipped."""
+    path = Path(path)
+    columns, first_line = _read_file(path)
+    has_lane = "Lane_ID" in columns
+    cols = _select_location(path, _parse_columns(path, columns, first_line), location)
+    rows = int(cols["vehicle"].size)
+    cols, locations, loc_code, positions, n_duplicates = _sort_rows(cols)
+    new_part = _part_starts(cols, loc_code)
+    # Traffic context from the other vehicles of the same frame (the file's Preceding/Following
+    # columns are often 0, so neighbours are found from Frame_ID, Lane_ID and position).
+    context = None
+    if has_lane and len(cols["vehicle"]):
+        vx = track_speeds(positions[:, 0], NGSIM_DT, new_part)
+        context = frames_context(
+            cols["frame"], positions[:, 0], cols["lane"], vx, CONTEXT_NAMES, group=loc_code
+        )
+    table = _frame_table(cols, loc_code, positions, new_part)
+    # A track of N samples counts as N * dt seconds (30 samples = "3 s"), as windows do.
+    min_samples = max(int(np.ceil(min_duration / NGSIM_DT - 1e-9)), 2)
+    tracks, skipped = _cut_tracks(
+        path.name, cols, locations, loc_code, positions, new_part, context, min_samples
+    )
     if not tracks:
         raise PredictorError(
             f"{path}: no track is at least {min_duration:g} s long ({skipped} shorter track parts skipped)"
