@@ -13,7 +13,7 @@ import dataclasses
 import math
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -464,10 +464,7 @@ def _train_horizon(
         a=a,
         norm_scale=data.in_scale.tolist(),
     )
-    prov = dict(provenance or {})
-    prov.setdefault("train_keys", list(data.keys))
-    prov.setdefault("train_vehicles", sorted({t.vehicle for t in tracks}))
-    prov.setdefault("dt", data.dt)
+    prov = _train_provenance(provenance, data.keys, tracks, data.dt)
     return params.replace(**dict(zip(PARAM_NAMES, arrays)), settings=recorded, provenance=prov)
 
 
@@ -503,8 +500,28 @@ def train_mnn(
             raise PredictorError("train_mnn: initial weights are supported for the paper network only")
         return _train_horizon(tracks, settings, provenance, progress)
     data = prepare(tracks, settings.normalise)
+    params = _paper_start(data, settings, initial)
+    arrays = params.arrays()
+    fn = kernel(settings.backend, settings.hidden)
+    hidden_weight = hidden_error_weights(data.scale, settings.hidden_error)
+    _compile_paper(fn, arrays, params, data, hidden_weight)
+    done, last_rmse, seconds = _paper_epochs(fn, arrays, params, data, settings, hidden_weight, progress)
+    recorded = _recorded(settings)
+    recorded.update(
+        updates=done,
+        seconds=round(seconds, 3),
+        final_one_step_rmse=last_rmse,
+        a=params.a,
+        norm_scale=data.scale.tolist(),
+    )
+    prov = _train_provenance(provenance, data.keys, tracks, data.dt)
+    return params.replace(**dict(zip(PARAM_NAMES, arrays)), settings=recorded, provenance=prov)
+
+
+def _paper_start(data: TrainingData, settings: TrainSettings, initial: MNNParams | None) -> MNNParams:
+    """The paper network's starting parameters: fresh ones, or `initial` with the data's scale."""
     if initial is None:
-        params = MNNParams.initial(
+        return MNNParams.initial(
             settings.hidden,
             activation_range(data, settings),
             seed=settings.seed,
@@ -512,18 +529,17 @@ def train_mnn(
             norm_scale=data.scale,
             dt=data.dt,
         )
-    else:
-        if initial.hidden_size != settings.hidden:
-            raise PredictorError(
-                f"initial weights have hidden size {initial.hidden_size}, settings say {settings.hidden}"
-            )
-        params = initial.replace(norm_scale=data.scale, dt=data.dt)
-    arrays = params.arrays()
-    fn = kernel(settings.backend, settings.hidden)
-    per_epoch = int(np.sum(data.lengths - 1))
-    total = per_epoch * settings.epochs
-    hidden_weight = hidden_error_weights(data.scale, settings.hidden_error)
-    # Compile (numba, first use in this process) before the clock and the bar start.
+    if initial.hidden_size != settings.hidden:
+        raise PredictorError(
+            f"initial weights have hidden size {initial.hidden_size}, settings say {settings.hidden}"
+        )
+    return initial.replace(norm_scale=data.scale, dt=data.dt)
+
+
+def _compile_paper(
+    fn: Callable, arrays: list[np.ndarray], params: MNNParams, data: TrainingData, hidden_weight: np.ndarray
+) -> None:
+    """Compile the kernel (numba, first use in this process) on copies, before the clock starts."""
     fn(
         *[arr.copy() for arr in arrays],
         params.a,
@@ -537,8 +553,20 @@ def train_mnn(
         hidden_weight,
         np.zeros(2),
     )
+
+
+def _paper_epochs(
+    fn: Callable,
+    arrays: list[np.ndarray],
+    params: MNNParams,
+    data: TrainingData,
+    settings: TrainSettings,
+    hidden_weight: np.ndarray,
+    progress: bool,
+) -> tuple[int, float, float]:
+    """Run every epoch's chunks in place on `arrays`: updates done, last chunk's RMSE (m), seconds."""
+    total = int(np.sum(data.lengths - 1)) * settings.epochs
     bar = _progress_bar(total, progress)
-    sse = np.zeros(2)
     done, started = 0, time.perf_counter()
     last_rmse = float("nan")
     try:
@@ -565,7 +593,6 @@ def train_mnn(
                     f"training diverged after {done + n} updates (non-finite weights); "
                     f"lower eta ({settings.eta}) or eta_mem ({settings.eta_mem})"
                 )
-            sse += chunk_sse
             done += n
             # Running loss: one-step RMSE in metres over this chunk.
             last_rmse = float(np.sqrt(np.sum(chunk_sse * data.scale**2) / max(n, 1)))
@@ -575,20 +602,18 @@ def train_mnn(
     finally:
         if bar is not None:
             bar.close()
-    seconds = time.perf_counter() - started
-    recorded = _recorded(settings)
-    recorded.update(
-        updates=done,
-        seconds=round(seconds, 3),
-        final_one_step_rmse=last_rmse,
-        a=params.a,
-        norm_scale=data.scale.tolist(),
-    )
+    return done, last_rmse, time.perf_counter() - started
+
+
+def _train_provenance(
+    provenance: dict | None, keys: Sequence[str], tracks: Sequence[Track], dt: float
+) -> dict:
+    """The caller's provenance with the training keys, vehicles and dt filled in where absent."""
     prov = dict(provenance or {})
-    prov.setdefault("train_keys", list(data.keys))
+    prov.setdefault("train_keys", list(keys))
     prov.setdefault("train_vehicles", sorted({t.vehicle for t in tracks}))
-    prov.setdefault("dt", data.dt)
-    return params.replace(**dict(zip(PARAM_NAMES, arrays)), settings=recorded, provenance=prov)
+    prov.setdefault("dt", dt)
+    return prov
 
 
 def _progress_bar(total: int, enabled: bool):
