@@ -20,7 +20,7 @@ import numpy as np
 
 from roguesim.predictor.errors import PredictorError
 from roguesim.predictor.features import FeatureConfig, FrameTable, Road, frames_features
-from roguesim.predictor.seqmnn import FitSettings, SeqMNN, fit
+from roguesim.predictor.seqmnn import FitResult, FitSettings, SeqMNN, fit
 from roguesim.predictor.tracks import Track
 from roguesim.predictor.windows import HORIZON_S, Windows, make_windows, recording_windows, steps_for
 
@@ -178,6 +178,61 @@ def train_seq(
         raise PredictorError("training data: no track")
     dt = tracks[0].dt
     config = FeatureConfig(seq_dt=settings.seq_dt, road=recording.road)
+    data = _seq_data(recording, tracks, settings, config)
+    fw, vw = data.fit, data.val
+    echo(f"training windows {len(fw)}, validation windows {len(vw)} (held out: {data.how})")
+    res, fs, trials = _select_size(data, settings, echo)
+    refs = _seq_references(data, dt)
+    recorded = settings.to_json()
+    recorded.update(
+        chosen={"hidden": fs.hidden, "modes": fs.modes},
+        trials=trials,
+        trace=res.trace,
+        validation=data.how,
+        seconds=round(sum(t["s"] for t in trials), 1),
+        windows={"fit": len(fw), "validation": len(vw)},
+    )
+    prov = dict(provenance or {})
+    prov.setdefault("train_vehicles", sorted({t.vehicle for t in tracks}))
+    prov.setdefault("dt", dt)
+    model = SeqMNN(
+        params=res.params,
+        x_mean=data.x_mean,
+        x_scale=data.x_scale,
+        y_scale=data.y_scale,
+        knots=data.knots,
+        modes=fs.modes,
+        dt=dt,
+        features=config,
+        settings=recorded,
+        provenance=prov,
+        references=refs,
+    )
+    scale = calibrate_spread(model, vw.seq, data.y_val)
+    model.settings["sigma_scale"] = scale.tolist()
+    return dataclasses.replace(model, sigma_scale=scale)
+
+
+@dataclass(frozen=True)
+class _SeqData:
+    """train_seq's fit and validation windows, their targets and the scales both are given in."""
+
+    fit: SeqWindows
+    val: SeqWindows
+    how: str  # what the validation split held out
+    knots: tuple[int, ...]
+    y_fit: np.ndarray
+    y_val: np.ndarray
+    x_mean: np.ndarray
+    x_scale: np.ndarray
+    y_scale: np.ndarray
+
+
+def _seq_data(
+    recording: Recording, tracks: list[Track], settings: SeqSettings, config: FeatureConfig
+) -> _SeqData:
+    """Split the tracks for validation and build both sides' windows, targets and scales."""
+    dt = tracks[0].dt
     stride = max(1, int(round(settings.train_stride_s / dt)))
     fit_t, val_t, how = validation_split(tracks, settings.val_fraction, settings.fit.seed)
     fw = feature_windows(recording, fit_t, config, stride)
@@ -186,9 +241,16 @@ def train_seq(
     y_fit, y_val = cv_offsets(fw.windows, knots), cv_offsets(vw.windows, knots)
     x_mean, x_scale = standardise(fw.seq)
     y_scale = np.maximum(np.sqrt(np.mean(y_fit**2, axis=0)), 1e-3)  # (knots, 2)
-    xs, xv = (fw.seq - x_mean) / x_scale, (vw.seq - x_mean) / x_scale
-    ys, yv = y_fit / y_scale, y_val / y_scale
-    echo(f"training windows {len(fw)}, validation windows {len(vw)} (held out: {how})")
+    return _SeqData(fw, vw, how, knots, y_fit, y_val, x_mean, x_scale, y_scale)
+
+
+def _select_size(
+    data: _SeqData, settings: SeqSettings, echo: Callable[[str], None]
+) -> tuple[FitResult, FitSettings, list[dict]]:
+    """Fit every (hidden, modes) of the settings; the lowest validation loss's result, and each trial."""
+    xs = (data.fit.seq - data.x_mean) / data.x_scale
+    xv = (data.val.seq - data.x_mean) / data.x_scale
+    ys, yv = data.y_fit / data.y_scale, data.y_val / data.y_scale
     best = None
     trials = []
     for H in settings.hidden:
@@ -221,41 +283,18 @@ def train_seq(
             if best is None or res.val_loss < best[0].val_loss:
                 best = (res, fs)
     assert best is not None
-    res, fs = best
+    return best[0], best[1], trials
+
+
+def _seq_references(data: _SeqData, dt: float) -> dict:
+    """The ridge and Gaussian references, fitted on every training window (fit and validation)."""
+    fw, vw = data.fit, data.val
     all_w = SeqWindows(
         dataclasses.replace(fw.windows), np.concatenate([fw.seq, vw.seq])
     )  # references see every training window
-    y_all = np.concatenate([y_fit, y_val])
-    penalty = choose_ridge_penalty(fw.seq, y_fit, vw.seq, y_val, x_mean, x_scale)
-    refs = fit_references(all_w.seq, y_all, x_mean, x_scale, knots, dt, penalty)
-    recorded = settings.to_json()
-    recorded.update(
-        chosen={"hidden": fs.hidden, "modes": fs.modes},
-        trials=trials,
-        trace=res.trace,
-        validation=how,
-        seconds=round(sum(t["s"] for t in trials), 1),
-        windows={"fit": len(fw), "validation": len(vw)},
-    )
-    prov = dict(provenance or {})
-    prov.setdefault("train_vehicles", sorted({t.vehicle for t in tracks}))
-    prov.setdefault("dt", dt)
-    model = SeqMNN(
-        params=res.params,
-        x_mean=x_mean,
-        x_scale=x_scale,
-        y_scale=y_scale,
-        knots=knots,
-        modes=fs.modes,
-        dt=dt,
-        features=config,
-        settings=recorded,
-        provenance=prov,
-        references=refs,
-    )
-    scale = calibrate_spread(model, vw.seq, y_val)
-    model.settings["sigma_scale"] = scale.tolist()
-    return dataclasses.replace(model, sigma_scale=scale)
+    y_all = np.concatenate([data.y_fit, data.y_val])
+    penalty = choose_ridge_penalty(fw.seq, data.y_fit, vw.seq, data.y_val, data.x_mean, data.x_scale)
+    return fit_references(all_w.seq, y_all, data.x_mean, data.x_scale, data.knots, dt, penalty)
 
 
 SPREAD_GRID = np.exp(np.linspace(-1.0, 1.5, 26))  # factors e^-1 .. e^1.5 tried on the spread
