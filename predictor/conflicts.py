@@ -396,37 +396,73 @@ def lookahead_conflicts(
     b_headings = np.asarray(b_headings, dtype=np.float64)
     b_dims = np.asarray(b_dims, dtype=np.float64)
     times = np.asarray(times, dtype=np.float64)
-    n, m = len(paths), len(b_positions)
+    n = len(paths)
     if paths.ndim != 3 or paths.shape[2] != 2 or use.shape != (n,) or own.shape != (n,):
         raise PredictorError(
             f"lookahead_conflicts: paths {paths.shape}, use {use.shape}, own {own.shape}: "
             f"expected (n, K, 2), (n,), (n,)"
         )
-    if own.size and backend == "numpy" and own.max() >= m:
-        raise PredictorError(f"lookahead_conflicts: own names row {own.max()} of {m} vehicles")
     if backend == "numpy":
-        sel = np.flatnonzero(use & (own >= 0))
-        if sel.size == 0:
-            return _none()
-        rows = own[sel]
-        p = paths[sel]
-        heads = path_headings(p, b_positions[rows], b_headings[rows], min_step)
-        found = first_conflicts_with_cv(
-            p,
-            heads,
-            b_dims[rows],
-            b_positions,
-            b_velocities,
-            b_headings,
-            b_dims,
-            times,
-            margin,
-            exclude=rows[:, None] == np.arange(m)[None, :],
-            backend="numpy",
+        return _lookahead_numpy(
+            paths, use, own, b_positions, b_velocities, b_headings, b_dims, times, margin, min_step
         )
-        return Conflicts(sel[found.a], found.b, found.time, found.point)
     if backend != "numba":
         raise PredictorError(f"lookahead_conflicts: backend = {backend!r}, expected 'numba' or 'numpy'")
+    _check_live_inputs(paths, b_positions, b_velocities, b_headings, b_dims, times, margin)
+    return _lookahead_numba(
+        paths, use, own, b_positions, b_velocities, b_headings, b_dims, times, margin, min_step
+    )
+
+
+def _lookahead_numpy(
+    paths: np.ndarray,
+    use: np.ndarray,
+    own: np.ndarray,
+    b_positions: np.ndarray,
+    b_velocities: np.ndarray,
+    b_headings: np.ndarray,
+    b_dims: np.ndarray,
+    times: np.ndarray,
+    margin: float,
+    min_step: float,
+) -> Conflicts:
+    """lookahead_conflicts by the NumPy reference: path_headings + first_conflicts_with_cv."""
+    m = len(b_positions)
+    if own.size and own.max() >= m:
+        raise PredictorError(f"lookahead_conflicts: own names row {own.max()} of {m} vehicles")
+    sel = np.flatnonzero(use & (own >= 0))
+    if sel.size == 0:
+        return _none()
+    rows = own[sel]
+    p = paths[sel]
+    heads = path_headings(p, b_positions[rows], b_headings[rows], min_step)
+    found = first_conflicts_with_cv(
+        p,
+        heads,
+        b_dims[rows],
+        b_positions,
+        b_velocities,
+        b_headings,
+        b_dims,
+        times,
+        margin,
+        exclude=rows[:, None] == np.arange(m)[None, :],
+        backend="numpy",
+    )
+    return Conflicts(sel[found.a], found.b, found.time, found.point)
+
+
+def _check_live_inputs(
+    paths: np.ndarray,
+    b_positions: np.ndarray,
+    b_velocities: np.ndarray,
+    b_headings: np.ndarray,
+    b_dims: np.ndarray,
+    times: np.ndarray,
+    margin: float,
+) -> None:
+    """Refuse shapes or a margin the compiled look-ahead cannot take, naming the argument."""
+    m = len(b_positions)
     K = times.shape[0]
     if paths.shape[1] != K:
         raise PredictorError(f"lookahead_conflicts: paths have {paths.shape[1]} points for {K} times")
@@ -439,6 +475,22 @@ def lookahead_conflicts(
         raise PredictorError(f"lookahead_conflicts: b_dims has shape {b_dims.shape}, expected ({m}, 2)")
     if not (np.isfinite(margin) and margin >= 0):
         raise PredictorError(f"lookahead_conflicts: margin = {margin!r}, expected a finite value >= 0")
+
+
+def _lookahead_numba(
+    paths: np.ndarray,
+    use: np.ndarray,
+    own: np.ndarray,
+    b_positions: np.ndarray,
+    b_velocities: np.ndarray,
+    b_headings: np.ndarray,
+    b_dims: np.ndarray,
+    times: np.ndarray,
+    margin: float,
+    min_step: float,
+) -> Conflicts:
+    """lookahead_conflicts in one compiled pass (inputs already checked by _check_live_inputs)."""
+    n, m, K = len(paths), len(b_positions), times.shape[0]
     prepare, search = _compiled_live()
     sel = np.empty(n, np.int64)
     step = np.empty((2, n, K))
