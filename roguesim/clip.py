@@ -1,8 +1,8 @@
 """Clips of rogue traffic with MNN look-aheads: frames from a source, drawn, encoded, written atomically.
 
 Two sources feed one pipeline (`draw_clip`): a live env stepped with the online predictor
-(`render_video`, `run_demo`), and a recorded dataset episode whose rogue positions are fed to an
-online predictor frame by frame (`render_recorded`: simulate, record, predict, draw).
+(`render_video`, `run_demo`, here), and a recorded dataset episode whose rogue positions are fed to
+an online predictor frame by frame (`roguesim.recorded_clip.render_recorded`).
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from collections import deque
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from roguesim import progress as progress_bars
 from roguesim.drawing import DEFAULT_SIZE, DEFAULT_ZOOM, ROGUE_COLOR, FrameRenderer, RenderSettings
@@ -28,11 +28,7 @@ from roguesim.frames import (
     check_follow,
     env_frames,
     frame_from_env,
-    recorded_frames,
 )
-
-if TYPE_CHECKING:
-    from roguesim.dataset_meta import EpisodeInfo
 
 DEMO_START = 3.0  # the predictor's default history: every rogue car on the road has a look-ahead
 DEMO_SEED = 3  # a busy view: about 5 rogue cars with look-aheads on screen (seeds 0-9: 1.2 to 5.3)
@@ -232,7 +228,8 @@ class _KeepOne:
         self.writer.write(data)
 
 
-def _check_seconds(where: str, value: float, positive: bool) -> float:
+def check_seconds(where: str, value: float, positive: bool) -> float:
+    """`value` as a float when finite, positive (or >= 0) and at most a day; RoguesimError otherwise."""
     v = float(value)
     ok = math.isfinite(v) and (v > 0 if positive else v >= 0) and v <= MAX_CLIP_SECONDS
     if not ok:
@@ -242,18 +239,21 @@ def _check_seconds(where: str, value: float, positive: bool) -> float:
 
 
 @dataclass(frozen=True)
-class _Outputs:
+class ClipOutputs:
+    """A clip's checked output paths: the video, and the optional still of its middle frame."""
+
     path: Path
     still: Path | None
 
 
-def _outputs(
+def clip_outputs(
     out: str | os.PathLike[str],
     gif: bool,
     still: str | os.PathLike[str] | None,
     fn: str,
     inputs: Sequence[str | os.PathLike[str]] = (),
-) -> _Outputs:
+) -> ClipOutputs:
+    """Check a clip's output names (video format, writable, not an input, .png still) before any work."""
     from roguesim.outputs import check_output_file
     from roguesim.video import video_format
 
@@ -270,11 +270,11 @@ def _outputs(
         if still_path.suffix.lower() != ".png":
             raise RoguesimError(f"{fn}.still = {os.fspath(still)!r}: expected a .png file name")
         check_output_file(still_path, f"{fn}.still", [*inputs, path])
-    return _Outputs(path, still_path)
+    return ClipOutputs(path, still_path)
 
 
-def _write_clip(
-    outputs: _Outputs,
+def write_clip(
+    outputs: ClipOutputs,
     frames: Iterator[FrameState],
     renderer: FrameRenderer,
     count: int,
@@ -339,10 +339,10 @@ def render_video(
     moment (green); memory holds only those 5 s. `live` draws each step as it is simulated and shows
     the actual past 5 s instead.
     """
-    seconds = _check_seconds("render_video.seconds", seconds, positive=True)
-    start = _check_seconds("render_video.start", start, positive=False)
+    seconds = check_seconds("render_video.seconds", seconds, positive=True)
+    start = check_seconds("render_video.start", start, positive=False)
     _check_seed("render_video.seed", seed)
-    outputs = _outputs(out, gif, still, "render_video")
+    outputs = clip_outputs(out, gif, still, "render_video")
     follow_id = parse_follow(follow)
     settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
     env = clip_env(seed, start + seconds, weights)
@@ -356,7 +356,7 @@ def render_video(
         lag = 0 if live else int(round(LOOKAHEAD_SECONDS * fps))
         frames = env_frames(env, skip + n + lag)
         view = FollowView(follow_id) if follow_id else None
-        drawn, sim_s, draw_s = _write_clip(
+        drawn, sim_s, draw_s = write_clip(
             outputs, frames, renderer, n, fps, follow_id, live, skip, progress, view
         )
         op = base.online_predictor
@@ -383,120 +383,6 @@ def render_video(
 def _check_seed(where: str, seed: int) -> None:
     if isinstance(seed, bool) or not isinstance(seed, int) or not (0 <= seed < 2**63):
         raise RoguesimError(f"{where} = {seed!r}: must be an integer in [0, 2**63)")
-
-
-def recorded_road(metadata: dict, length: float) -> Any:
-    """A straight highway-env road with the recorded episode's lanes, `length` metres long."""
-    from highway_env.road.road import Road, RoadNetwork
-
-    road = metadata.get("road")
-    lanes = road.get("lanes") if isinstance(road, dict) else None
-    count = len(lanes) if isinstance(lanes, list) and 1 <= len(lanes) <= 64 else 4
-    return Road(network=RoadNetwork.straight_road_network(count, length=length))
-
-
-def render_recorded(
-    out: str | os.PathLike[str],
-    data: str | os.PathLike[str],
-    episode: int = 0,
-    seconds: float | None = None,
-    start: float = 0.0,
-    follow: str | int = "ego",
-    weights: str | os.PathLike[str] | None = None,
-    size: tuple[int, int] = DEFAULT_SIZE,
-    scaling: float = DEFAULT_ZOOM,
-    live: bool = False,
-    gif: bool = False,
-    progress: bool = False,
-    still: str | os.PathLike[str] | None = None,
-) -> RenderResult:
-    """Draw episode `episode` of a generated dataset with MNN look-aheads, as `render_video` draws a live run.
-
-    Each frame's rogue positions are fed to an online predictor (envs.online, the one the env runs)
-    at the recording's dt, so the look-aheads equal the live ones for the same traffic. `seconds`
-    None: the whole episode from `start`.
-    """
-    from roguesim.dataset import read_episode
-    from roguesim.envs.online import OnlinePredictor
-    from roguesim.envs.prediction_settings import load_prediction_weights
-
-    start = _check_seconds("render_recorded.start", start, positive=False)
-    if seconds is not None:
-        seconds = _check_seconds("render_recorded.seconds", seconds, positive=True)
-    data_dir = Path(data)
-    info = _recorded_episode(data_dir, episode)
-    outputs = _outputs(out, gif, still, "render_recorded", [info.data_file, info.metadata_file, data_dir])
-    follow_id = parse_follow(follow, "render_recorded.follow")
-    settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
-    t0 = time.perf_counter()
-    table = read_episode(info)
-    dt = info.dt
-    fps = 1.0 / dt
-    frames_in_file = int(table.column("frame").to_numpy().max()) + 1
-    skip = int(round(start * fps))
-    if skip >= frames_in_file:
-        raise RoguesimError(
-            f"render_recorded.start = {start:g}: the episode is {(frames_in_file - 1) * dt:g} s long"
-        )
-    n = frames_in_file - skip if seconds is None else max(int(round(seconds * fps)), 1)
-    predictor = OnlinePredictor(load_prediction_weights(weights), dt, horizon=LOOKAHEAD_SECONDS)
-    source = recorded_frames(table, dt, predictor)
-    first = next(source)
-    check_follow(first, follow_id, "render_recorded.follow")
-    x_max = float(table.column("x").to_numpy().max())
-    road = recorded_road(info.metadata, max(x_max + 1000.0, 10000.0))
-    renderer = FrameRenderer(road, settings, rogue_color=_recorded_rogue_color(info.metadata))
-    load_s = time.perf_counter() - t0
-
-    def frames() -> Iterator[FrameState]:
-        yield first
-        yield from source
-
-    view = FollowView(follow_id) if follow_id else None
-    drawn, produce_s, draw_s = _write_clip(
-        outputs, frames(), renderer, n, fps, follow_id, live, skip, progress, view
-    )
-    last_time = min(skip + n + (0 if live else int(round(LOOKAHEAD_SECONDS * fps))), frames_in_file) - 1
-    return RenderResult(
-        outputs.path,
-        drawn,
-        fps,
-        settings.width,
-        settings.height,
-        "live" if live else "future",
-        load_s + produce_s,
-        draw_s,
-        last_time * dt,
-        predictor.accuracy(),
-        predictor.accuracy_table(),
-        view,
-    )
-
-
-def _recorded_episode(data_dir: Path, episode: int) -> EpisodeInfo:
-    """Episode `episode` of the dataset in `data_dir`; RoguesimError naming the episodes it holds."""
-    from roguesim.dataset import list_episodes
-
-    if isinstance(episode, bool) or not isinstance(episode, int) or episode < 0:
-        raise RoguesimError(f"render_recorded.episode = {episode!r}: must be an integer >= 0")
-    infos = {info.index: info for info in list_episodes(data_dir)}
-    info = infos.get(episode)
-    if info is None:
-        have = ", ".join(str(i) for i in sorted(infos)[:12])
-        raise RoguesimError(f"render_recorded.episode = {episode}: not in {data_dir} (episodes: {have})")
-    return info
-
-
-def _recorded_rogue_color(metadata: dict) -> tuple[int, int, int]:
-    config = metadata.get("config")
-    color = config.get("rogue", {}).get("color") if isinstance(config, dict) else None
-    if (
-        isinstance(color, list)
-        and len(color) >= 3
-        and all(isinstance(c, int) and 0 <= c < 256 for c in color)
-    ):
-        return (color[0], color[1], color[2])
-    return ROGUE_COLOR
 
 
 def run_demo(out: str | os.PathLike[str] = "videos/demo.mp4", progress: bool = False) -> RenderResult:

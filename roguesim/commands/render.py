@@ -104,7 +104,8 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Render the clip (simulated, or a recorded episode with --data) and print where it went."""
-    from roguesim.clip import format_rmse_table, render_recorded, render_video
+    from roguesim.clip import format_rmse_table, render_video
+    from roguesim.recorded_clip import render_recorded
 
     common = dict(
         follow=args.follow,
