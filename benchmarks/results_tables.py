@@ -183,10 +183,12 @@ def ngsim_folds(path: str, weights: str, folds: int = 4) -> dict:
 
 
 def verdict(ok: bool) -> str:
+    """The targets table's verdict cell: met, or missed in bold."""
     return "met" if ok else "**missed**"
 
 
 def main() -> None:
+    """The command line (usage in the module docstring)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--heldout", required=True, help="synthetic held-out dataset (roguesim generate)")
     ap.add_argument("--ngsim", required=True, help="NGSIM trajectory file")

@@ -48,6 +48,7 @@ class Conflicts:
 
 
 def _none() -> Conflicts:
+    """No conflicts (empty arrays)."""
     return Conflicts(np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0), np.zeros((0, 2)))
 
 

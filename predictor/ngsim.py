@@ -213,6 +213,7 @@ def _read_columns(path: Path) -> tuple[dict[str, list[str]], int]:
 
 
 def _numbers(path: Path, name: str, values, first_line: int, integer: bool) -> np.ndarray:
+    """A column as float64 (or int64) values; PredictorError naming the first bad value's line."""
     if isinstance(values, np.ndarray):  # the fast path: already numbers, already checked
         return values.astype(np.int64) if integer else values.astype(np.float64)
     try:

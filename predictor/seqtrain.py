@@ -329,6 +329,7 @@ RIDGE_PENALTIES = (1e-3, 1e-2, 1e-1, 1.0, 10.0)  # relative to the mean squared 
 
 
 def _ridge_design(seq: np.ndarray, x_mean: np.ndarray, x_scale: np.ndarray) -> np.ndarray:
+    """The ridge's design matrix: standardised, flattened sequences and an intercept column."""
     X = ((seq - x_mean) / x_scale).reshape(len(seq), -1)
     return np.concatenate([X, np.ones((len(X), 1))], axis=1)
 

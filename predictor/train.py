@@ -336,6 +336,7 @@ def horizon_targets(positions: np.ndarray, steps: Sequence[int]) -> tuple[np.nda
 
 
 def _rms(values: np.ndarray, what: str) -> np.ndarray:
+    """Per-column RMS as a normalisation scale (1 for an all-zero column)."""
     rms = np.sqrt(np.mean(values * values, axis=0))
     # A context input that is zero throughout (no interaction in these data) keeps scale 1.
     rms = np.where(rms > 0.0, rms, 1.0)
@@ -395,6 +396,7 @@ def prepare_horizon(tracks: Sequence[Track], settings: TrainSettings) -> Horizon
 def _train_horizon(
     tracks: Sequence[Track], settings: TrainSettings, provenance: dict | None, progress: bool
 ) -> MNNParams:
+    """Train the horizon network on whole tracks (settings.model "horizon"; docs/mnn.md)."""
     data = prepare_horizon(tracks, settings)
     a = (
         float(settings.activation_range)
@@ -476,6 +478,7 @@ def _rate_factor(settings: TrainSettings, done: int, total: int) -> float:
 
 
 def _recorded(settings: TrainSettings) -> dict:
+    """The settings as plain JSON, for the weights file."""
     out = dataclasses.asdict(settings)
     out["context"] = list(settings.context)
     return out
@@ -617,6 +620,7 @@ def _train_provenance(
 
 
 def _progress_bar(total: int, enabled: bool):
+    """A tqdm bar over `total` updates, or None when disabled."""
     if not enabled:
         return None
     from tqdm import tqdm

@@ -381,6 +381,7 @@ def render_video(
 
 
 def _check_seed(where: str, seed: int) -> None:
+    """Refuse a seed that is not an integer in [0, 2**63)."""
     if isinstance(seed, bool) or not isinstance(seed, int) or not (0 <= seed < 2**63):
         raise RoguesimError(f"{where} = {seed!r}: must be an integer in [0, 2**63)")
 
