@@ -393,16 +393,50 @@ def _cut_tracks(
     return tracks, skipped
 
 
+@dataclass(frozen=True)
+class NGSIMRows:
+    """Every row of an NGSIM file, repeats dropped, sorted by (location, vehicle, frame), SI units.
+
+    `cols`: vehicle, frame, lane (Lane_ID as in the file), length [m], vclass, speed [m/s] (NaN without
+    v_Vel), local_x / local_y [ft]; `positions` (rows, 2): (Local_Y, Local_X) in metres, the front
+    bumper along and across the road; `loc_code` indexes `locations`.
+    """
+
+    path: Path
+    columns: frozenset[str]  # the file's columns that were read
+    rows: int  # data rows read
+    duplicates: int  # repeated (location, vehicle, frame) rows dropped
+    locations: np.ndarray
+    loc_code: np.ndarray
+    cols: dict[str, np.ndarray]
+    positions: np.ndarray
+
+
+def read_ngsim_rows(
+    path: str | os.PathLike, *, location: str | None = None, required: tuple[str, ...] = (), purpose: str = ""
+) -> NGSIMRows:
+    """Read an NGSIM trajectory file's rows (the one NGSIM parser); `required`: optional columns the
+    caller cannot do without (refused in one line, naming `purpose`)."""
+    path = Path(path)
+    columns, first_line = _read_file(path)
+    present = {name.lower() for name in columns}  # header names are matched case-insensitively
+    missing = [c for c in required if c.lower() not in present]
+    if missing:
+        why = f" (needed by {purpose})" if purpose else ""
+        raise PredictorError(f"{path}: column {missing[0]!r} missing{why}")
+    cols = _select_location(path, _parse_columns(path, columns, first_line), location)
+    rows = int(cols["vehicle"].size)
+    cols, locations, loc_code, positions, n_duplicates = _sort_rows(cols)
+    return NGSIMRows(path, frozenset(columns), rows, n_duplicates, locations, loc_code, cols, positions)
+
+
 def load_ngsim(
     path: str | os.PathLike, *, min_duration: float = 8.0, location: str | None = None
 ) -> NGSIMData:
     """Read an NGSIM trajectory file into tracks; parts shorter than min_duration s are skipped."""
-    path = Path(path)
-    columns, first_line = _read_file(path)
-    has_lane = "Lane_ID" in columns
-    cols = _select_location(path, _parse_columns(path, columns, first_line), location)
-    rows = int(cols["vehicle"].size)
-    cols, locations, loc_code, positions, n_duplicates = _sort_rows(cols)
+    read = read_ngsim_rows(path, location=location)
+    path, has_lane, rows, n_duplicates = read.path, "Lane_ID" in read.columns, read.rows, read.duplicates
+    cols, locations, loc_code, positions = read.cols, read.locations, read.loc_code, read.positions
     new_part = _part_starts(cols, loc_code)
     # Traffic context from the other vehicles of the same frame (the file's Preceding/Following
     # columns are often 0, so neighbours are found from Frame_ID, Lane_ID and position).
