@@ -28,6 +28,8 @@ from typing import Any
 from roguesim.envs.errors import ConfigError
 from roguesim.predictor import MNNParams, PredictorError, load_weights
 from roguesim.predictor.kernels import BACKENDS
+from roguesim.predictor.seqmnn import SeqMNN
+from roguesim.predictor.weights_io import load_model
 
 # Observation grids and weight rates are compared with this relative tolerance (0.05 s vs 1/20).
 RATE_TOL = 1e-6
@@ -97,13 +99,27 @@ def load_prediction_weights(weights: str | os.PathLike | None) -> MNNParams:
     try:
         return load_weights(weights)
     except PredictorError as exc:
-        if weights is None:
-            raise ConfigError(
-                f"config key 'prediction.weights' = null (the packaged default): {exc}; "
-                f"name other weights, e.g. {{'prediction': {{'weights': 'ngsim'}}}}, or "
-                f"disable prediction with {{'prediction': {{'enabled': False}}}}"
-            ) from None
-        raise ConfigError(f"config key 'prediction.weights' = {os.fspath(weights)!r}: {exc}") from None
+        raise _weights_error(weights, exc) from None
+
+
+def load_prediction_model(weights: str | os.PathLike | None) -> MNNParams | SeqMNN:
+    """predictor.load_model (any format: paper/horizon MNNParams or the sequence MNN), its
+    PredictorError turned into a ConfigError naming the config key."""
+    try:
+        return load_model(weights)
+    except PredictorError as exc:
+        raise _weights_error(weights, exc) from None
+
+
+def _weights_error(weights: str | os.PathLike | None, exc: PredictorError) -> ConfigError:
+    """The one-line ConfigError for weights that cannot be loaded."""
+    if weights is None:
+        return ConfigError(
+            f"config key 'prediction.weights' = null (the packaged default): {exc}; "
+            f"name other weights, e.g. {{'prediction': {{'weights': 'ngsim'}}}}, or "
+            f"disable prediction with {{'prediction': {{'enabled': False}}}}"
+        )
+    return ConfigError(f"config key 'prediction.weights' = {os.fspath(weights)!r}: {exc}")
 
 
 def rate_plan(weights_dt: float, obs_dt: float) -> tuple[int, int]:

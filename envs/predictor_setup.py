@@ -2,18 +2,37 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from typing import Any
 
 from roguesim.envs.online import OnlinePredictor
-from roguesim.envs.prediction_settings import load_prediction_weights, prediction_settings
+from roguesim.envs.online_seq import SeqOnlinePredictor
+from roguesim.envs.prediction_settings import load_prediction_model, prediction_settings
+from roguesim.predictor.seqmnn import SeqMNN
+
+LivePredictor = OnlinePredictor | SeqOnlinePredictor
+# The predictors that report look-ahead arrays (`current`), e.g. for the conflict warnings.
+ONLINE_PREDICTORS = (OnlinePredictor, SeqOnlinePredictor)
 
 
-def predictor_from_settings(settings: Mapping, obs_dt: float) -> OnlinePredictor:
-    """An OnlinePredictor from complete settings (see prediction_settings); loads the weights."""
-    params = load_prediction_weights(settings["weights"])
+def predictor_from_settings(settings: Mapping, obs_dt: float) -> LivePredictor:
+    """The online predictor of complete settings (see prediction_settings); loads the weights:
+    paper/horizon weights run in an OnlinePredictor, sequence MNN weights in a SeqOnlinePredictor."""
+    model = load_prediction_model(settings["weights"])
+    if isinstance(model, SeqMNN):
+        w = settings["weights"]
+        return SeqOnlinePredictor(
+            model,
+            obs_dt,
+            horizon=settings["horizon"],
+            history=settings["history"],
+            accuracy=settings["accuracy"],
+            settings=settings,
+            name="null" if w is None else os.fspath(w),
+        )
     return OnlinePredictor(
-        params,
+        model,
         obs_dt,
         horizon=settings["horizon"],
         history=settings["history"],
@@ -23,7 +42,7 @@ def predictor_from_settings(settings: Mapping, obs_dt: float) -> OnlinePredictor
     )
 
 
-def configured_predictor(env: Any) -> OnlinePredictor | None:
+def configured_predictor(env: Any) -> LivePredictor | None:
     """The predictor `env` should run after a reset: a hand-set one is kept; otherwise built from
     config["prediction"] (reused while those settings and the observation step are unchanged)."""
     current = getattr(env, "online_predictor", None)

@@ -1,5 +1,6 @@
 """The kinematics of every vehicle on the road, read from the traffic tables in one compiled pass
-(the fields of a traffic snapshot the online predictor's context needs)."""
+(the fields of a traffic snapshot the online predictor's context needs), and the same as one
+feature `Frame` for the sequence MNN."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from roguesim.envs.traffic_arrays import KIND_CODE, F, I
+from roguesim.predictor.features import Frame
 from roguesim.predictor.kernel_cache import numba_cache_dir
 
 
@@ -59,3 +61,23 @@ def _kinematics_kernel(f, i, live, cos_h, normal, rows, rogue):
             rogue[n_rogue] = r
             n_rogue += 1
     return n_rogue
+
+
+def traffic_frame(env: Any) -> tuple[Frame, np.ndarray]:
+    """Every vehicle on the road as one feature `Frame` (ids, x, y, vx, vy, lane, length, as
+    envs.snapshot defines them) and the rows of the rogue ones (the sequence MNN's input)."""
+    t = env.road.traffic
+    rows, rogue = kinematics_rows(env)
+    live = t.alive_rows()
+    heading = t.f[live, F.HEADING]
+    vy = t.f[live, F.SPEED] * np.sin(heading)
+    frame = Frame(
+        rows[:, 4].astype(np.int64),
+        rows[:, 0],
+        rows[:, 1],
+        rows[:, 2],
+        vy,
+        rows[:, 3].astype(np.int64),
+        t.f[live, F.LENGTH],
+    )
+    return frame, rogue

@@ -30,7 +30,6 @@ from roguesim.envs.drivers import HEAVY_MAX_SPEED, driver_row, is_heavy
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.fast_observation import FastKinematicObservation
 from roguesim.envs.lanes import fast_straight_road_network
-from roguesim.envs.online import OnlinePredictor
 from roguesim.envs.overlay import render_rgb_array
 from roguesim.envs.placement import (
     LIGHT_ONLY,
@@ -43,7 +42,7 @@ from roguesim.envs.placement import (
     spawn_spot,
 )
 from roguesim.envs.prediction_settings import default_prediction_config
-from roguesim.envs.predictor_setup import configured_predictor
+from roguesim.envs.predictor_setup import ONLINE_PREDICTORS, LivePredictor, configured_predictor
 from roguesim.envs.traffic_arrays import F, I, RoadGeometry
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
@@ -82,7 +81,7 @@ class RogueHighwayEnv(HighwayEnv):
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         # AbstractEnv.__init__ calls reset(), so everything reset() reads must exist before it.
-        self.online_predictor: OnlinePredictor | None = None
+        self.online_predictor: LivePredictor | None = None
         # This step's conflict warnings as arrays (info["conflicts"] holds them as records).
         self.conflicts: dict = no_warnings()
         self.collisions: list[dict] = []
@@ -424,7 +423,7 @@ class RogueHighwayEnv(HighwayEnv):
             self.online_predictor.reset(self)
             info.update(self.online_predictor.info())
             if self.config["conflict_margin"] is not None and isinstance(
-                self.online_predictor, OnlinePredictor
+                self.online_predictor, ONLINE_PREDICTORS
             ):
                 info["conflicts"] = []  # no look-ahead is ready yet
         return obs, info
@@ -457,7 +456,7 @@ class RogueHighwayEnv(HighwayEnv):
             op.update(self)
             info.update(op.info())
             margin = self.config["conflict_margin"]
-            if margin is not None and isinstance(op, OnlinePredictor):
+            if margin is not None and isinstance(op, ONLINE_PREDICTORS):
                 p = op.current
                 self.conflicts = conflict_warnings(
                     road_bodies(self), p.ids, p.ready, p.positions, p.offsets, margin
