@@ -45,6 +45,7 @@ NORMAL_COLOR = (100, 200, 255)
 ROGUE_COLOR = (255, 150, 20)
 CRASHED_COLOR = (255, 100, 100)
 HUD_TEXT = (255, 255, 255)
+MODE_COLOR = (40, 255, 160)  # the sequence MNN's modes, blended over the road by their probability
 _KIND_COLORS = {KIND_NORMAL: NORMAL_COLOR, KIND_ROGUE: ROGUE_COLOR, KIND_EGO: EGO_COLOR}
 __all__ = [
     "ACTUAL_RED",
@@ -347,10 +348,14 @@ class FrameRenderer:
                         outside_car(frame.pred_positions[j], frame.positions[row], frame.lengths[row])
                     )
         warn = s.lookahead and (len(frame.warned_xy) or len(frame.conflict_points))
-        if not reds and not greens and not warn:
+        modes = s.lookahead and frame.pred_modes.size > 0
+        if not reds and not greens and not warn and not modes:
             return
         pixels = pygame.surfarray.pixels3d(self.surface)
         try:
+            if modes:
+                # Under the mean look-ahead, so the dashed mean stays on top.
+                draw_modes(pixels, origin, sc, frame, in_view)
             if reds:
                 cols = self._colors(self._red, ACTUAL_RED, max(k0 + len(r) for k0, r in reds), ACTUAL_FADE)
                 draw_actual(pixels, origin, sc, reds, actual_start, cols)
@@ -452,3 +457,33 @@ class FrameRenderer:
             x += piece.get_width() + gap
         self._legends[actual_label] = img
         return img
+
+
+def draw_modes(
+    pixels: np.ndarray, origin: np.ndarray, scaling: float, frame: FrameState, in_view: np.ndarray
+) -> None:
+    """Each mode's path of the look-aheads of rogues in view, as 2x2 dots blended over the picture
+    with opacity = the mode's probability; points over the vehicle's own body are left out."""
+    shown = np.isin(frame.pred_ids, frame.ids[in_view])
+    if not shown.any():
+        return
+    by_id = np.argsort(frame.ids)
+    row = by_id[np.searchsorted(frame.ids, frame.pred_ids[shown], sorter=by_id)]
+    paths, probs = frame.pred_modes[shown], frame.pred_mode_probs[shown]  # (n, M, K, 2), (n, M)
+    n, M, K, _ = paths.shape
+    centre = frame.positions[row][:, None, None, :]
+    reach = (0.5 * frame.lengths[row] + 0.5)[:, None, None]
+    keep = np.hypot(*np.moveaxis(paths - centre, -1, 0)) >= reach  # (n, M, K)
+    alpha = np.broadcast_to(probs[:, :, None], (n, M, K))[keep]
+    pts = world_to_pixels(paths[keep], origin, scaling)
+    # Faint modes first, so where paths cross the likelier one shows.
+    order = np.argsort(alpha, kind="stable")
+    pts, alpha = pts[order], alpha[order]
+    brush = np.array([(0, 0), (1, 0), (0, 1), (1, 1)])
+    xy = (pts[:, None, :] + brush[None]).reshape(-1, 2)
+    a = np.repeat(alpha, len(brush))[:, None]
+    w, h = pixels.shape[0], pixels.shape[1]
+    ok = (xy[:, 0] >= 0) & (xy[:, 0] < w) & (xy[:, 1] >= 0) & (xy[:, 1] < h)
+    xy, a = xy[ok], a[ok]
+    under = pixels[xy[:, 0], xy[:, 1]].astype(np.float64)
+    pixels[xy[:, 0], xy[:, 1]] = np.rint(a * np.array(MODE_COLOR) + (1.0 - a) * under).astype(np.uint8)

@@ -35,6 +35,9 @@ class FrameState:
     pred_ids: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # (n,) rogue ids
     pred_positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 2)))  # (n, K, 2)
     rmse: dict[float, float] = field(default_factory=dict)  # horizon seconds -> live RMSE metres
+    # The sequence MNN's modes of the same rogues (empty for the other weights): paths, probabilities.
+    pred_modes: np.ndarray = field(default_factory=lambda: np.zeros((0, 0, 0, 2)))  # (n, M, K, 2)
+    pred_mode_probs: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (n, M)
     # Conflict warnings of this frame (live runs only): warned rogues' positions, conflict points.
     warned_xy: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (w, 2) world metres
     conflict_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))  # (c, 2) world metres
@@ -140,6 +143,10 @@ def frame_from_env(env: Any, info: dict | None = None) -> FrameState:
     kinds = np.where(snap.is_rogue, KIND_ROGUE, KIND_NORMAL).astype(np.int8)
     kinds[snap.vehicle_id == 0] = KIND_EGO
     pred_ids, pred_pos, rmse = _online_predictions(base, info or {})
+    current = getattr(getattr(base, "online_predictor", None), "current", None)
+    modes, probs = np.zeros((0, 0, 0, 2)), np.zeros((0, 0))
+    if getattr(current, "modes", None) is not None:
+        modes, probs = current.modes[current.ready], current.mode_probs[current.ready]
     warned, points = _conflict_marks(base)
     return FrameState(
         time=snap.time,
@@ -153,6 +160,8 @@ def frame_from_env(env: Any, info: dict | None = None) -> FrameState:
         pred_ids=pred_ids,
         pred_positions=pred_pos,
         rmse=rmse,
+        pred_modes=modes,
+        pred_mode_probs=probs,
         warned_xy=warned,
         conflict_points=points,
     )

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import shutil
 from pathlib import Path
 
@@ -140,3 +141,55 @@ def test_default_weights_report_no_distribution_fields() -> None:
     env = envs.RogueHighwayEnv(config={**seq_config(), "prediction": True})
     _, info = env.reset(seed=0)
     assert sorted(info["predictions"]) == ["ids", "observed", "offsets", "positions", "ready", "time"]
+
+
+def test_rendered_frame_draws_each_mode_by_its_probability() -> None:
+    from highway_env.road.road import Road, RoadNetwork
+
+    from roguesim.drawing import FrameRenderer, RenderSettings, world_to_pixels
+    from roguesim.frames import KIND_EGO, KIND_ROGUE, FrameState
+
+    positions = np.array([[200.0, 4.0], [240.0, 8.0]])
+    k = np.arange(1, 101)
+    mean = positions[1] + np.stack([1.5 * k, 0.0 * k], axis=1)
+    likely = mean + [0.0, 2.0]  # 0.8: a path 2 m left of the mean, 0.2: 2 m right of it
+    faint = mean - [0.0, 2.0]
+    plain = FrameState(
+        time=3.0,
+        ids=np.array([0, 9]),
+        positions=positions,
+        headings=np.zeros(2),
+        lengths=np.full(2, 5.0),
+        widths=np.full(2, 2.0),
+        kinds=np.array([KIND_EGO, KIND_ROGUE], np.int8),
+        crashed=np.zeros(2, bool),
+        pred_ids=np.array([9]),
+        pred_positions=mean[None],
+    )
+    with_modes = dataclasses.replace(
+        plain, pred_modes=np.stack([likely, faint])[None], pred_mode_probs=np.array([[0.8, 0.2]])
+    )
+    settings = RenderSettings(width=960, height=160, scaling=3.0, hud=False, labels=False)
+    renderer = FrameRenderer(Road(RoadNetwork.straight_road_network(4)), settings)
+    a = renderer.draw_rgb(plain, positions[0]).astype(int)
+    b = renderer.draw_rgb(with_modes, positions[0]).astype(int)
+    changed = np.abs(b - a).sum(axis=2)
+    assert changed.sum() > 0
+    origin = renderer.surface.origin
+    (x0, y_likely), (_, y_faint) = world_to_pixels(np.array([likely[50], faint[50]]), origin, 3.0)
+    _, y_mean = world_to_pixels(mean[50], origin, 3.0)
+    strip = slice(x0 - 60, x0 + 60)
+    assert changed[y_likely : y_likely + 2, strip].max() > 2 * changed[y_faint : y_faint + 2, strip].max() > 0
+    # Nothing changes behind the rogue car, and the mean look-ahead is drawn the same.
+    rx = world_to_pixels(positions[1], origin, 3.0)[0]
+    assert changed[:, : rx - 12].sum() == 0
+    np.testing.assert_array_equal(b[y_mean, strip], a[y_mean, strip])
+
+
+def test_frames_from_a_live_env_carry_the_modes(episode: dict) -> None:
+    from roguesim.frames import frame_from_env
+
+    frame = frame_from_env(episode["env"], episode["infos"][-1])
+    p = episode["infos"][-1]["predictions"]
+    np.testing.assert_array_equal(frame.pred_modes, p["modes"][p["ready"]])
+    np.testing.assert_array_equal(frame.pred_mode_probs, p["mode_probs"][p["ready"]])
