@@ -1,0 +1,58 @@
+"""Online look-ahead cost per step at 20 rogues: the default weights against sequence MNN weights.
+
+    python benchmarks/online_seq_bench.py [--steps 300] [--weights synthetic-seq]
+    OPENBLAS_NUM_THREADS=1 python benchmarks/online_seq_bench.py   # one BLAS thread
+
+The default scenario (80 normal + 20 rogue vehicles, ego on autopilot, 20 Hz); the time of the
+online predictor's `update` (reading the traffic, the look-ahead of every rogue, live accuracy),
+wall clock, after 80 warm-up steps that make every rogue ready. Median and mean per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from roguesim import envs
+
+WARMUP = 80
+
+
+def update_times(prediction: object, steps: int) -> tuple[int, np.ndarray]:
+    """(rogues predicted, per-step update seconds) over `steps` steps after the warm-up."""
+    env = envs.RogueHighwayEnv(config={"ego_autopilot": True, "prediction": prediction})
+    env.reset(seed=0)
+    op = env.unwrapped.online_predictor
+    update, times = op.update, []
+
+    def timed(e: object) -> object:
+        t0 = time.perf_counter()
+        out = update(e)
+        times.append(time.perf_counter() - t0)
+        return out
+
+    op.update = timed  # type: ignore[method-assign]
+    for _ in range(WARMUP + steps):
+        env.step(None)
+    return len(op.current.ids), np.array(times[WARMUP:])
+
+
+def main() -> None:
+    """Print both variants side by side."""
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=300)
+    ap.add_argument("--weights", default="synthetic-seq")
+    args = ap.parse_args()
+    rows = [("default weights", True), (args.weights, {"weights": args.weights})]
+    results = [(name, *update_times(pred, args.steps)) for name, pred in rows]
+    base = np.median(results[0][2])
+    print(f"{'weights':<22}{'rogues':>7}{'median ms':>11}{'mean ms':>9}{'vs default':>12}")
+    for name, n, t in results:
+        med = np.median(t)
+        print(f"{name:<22}{n:>7}{med * 1e3:>11.3f}{t.mean() * 1e3:>9.3f}{med / base:>11.1f}x")
+
+
+if __name__ == "__main__":
+    main()
