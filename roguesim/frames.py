@@ -145,7 +145,7 @@ def frame_from_env(env: Any, info: dict | None = None) -> FrameState:
     pred_ids, pred_pos, rmse = _online_predictions(base, info or {})
     current = getattr(getattr(base, "online_predictor", None), "current", None)
     modes, probs = np.zeros((0, 0, 0, 2)), np.zeros((0, 0))
-    if getattr(current, "modes", None) is not None:
+    if current is not None and getattr(current, "modes", None) is not None:
         modes, probs = current.modes[current.ready], current.mode_probs[current.ready]
     warned, points = _conflict_marks(base)
     return FrameState(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import shutil
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -35,7 +36,7 @@ def episode() -> dict:
     """A short episode with the sequence weights: each step's predictions, accuracy and snapshot."""
     env = envs.RogueHighwayEnv(config=seq_config())
     _, info = env.reset(seed=2)
-    record = {"infos": [info], "snaps": [traffic_snapshot(env)], "env": env}
+    record: dict[str, Any] = {"infos": [info], "snaps": [traffic_snapshot(env)], "env": env}
     for _ in range(STEPS):
         _, _, _, _, info = env.step(None)
         record["infos"].append(info)
@@ -86,7 +87,7 @@ def test_live_accuracy_scores_the_mixture_mean(episode: dict) -> None:
     sq_mnn, sq_cv = [], []
     for s in range(len(infos) - h):
         p, later = infos[s]["predictions"], infos[s + h]["predictions"]
-        prev = infos[s - 1]["predictions"] if s else None
+        prev = infos[max(s - 1, 0)]["predictions"]  # nothing is ready at s = 0
         for r in np.flatnonzero(p["ready"]):
             vid = p["ids"][r]
             (j,) = np.flatnonzero(later["ids"] == vid)
