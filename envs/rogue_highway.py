@@ -14,6 +14,7 @@ from highway_env.envs.highway_env import HighwayEnv
 from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.array_road import ArrayRoad
+from roguesim.envs.blas_threads import single_blas_thread
 from roguesim.envs.config import (
     SLOT_LENGTH,
     VEHICLE_CLASSES,
@@ -450,7 +451,9 @@ class RogueHighwayEnv(HighwayEnv):
     def _predict(self, info: dict) -> None:
         """Update the online predictor (and the conflict warnings) after a step; report them in `info`."""
         op = self.online_predictor
-        if op is not None:
+        if op is None:
+            return
+        with single_blas_thread():
             # Warnings need the look-ahead's arrays, so only the online predictor's; a hand-set
             # predictor of another class is only asked to update and report.
             op.update(self)
