@@ -122,6 +122,22 @@ def iidm(v: float, v0: float, z: float, a: float, b: float) -> float:
     return free + a * (1.0 - z * z) if z >= 1.0 else free
 
 
+def emergency_deceleration(v: float, v_lead: float, b_lead: float, room: float) -> float:
+    """The least constant deceleration [m/s2] (>= 0) that keeps a follower at speed v at least `room`
+    metres of its gap short of a leader at v_lead that brakes at b_lead (>= 0) until it stops.
+
+    Kinematics of two constant decelerations: when the speeds meet before the leader stops, the gap
+    is least then (b_lead + dv^2 / (2 room)); otherwise it is least when the follower stops, behind
+    the leader's stopping point (v^2 / (2 (room + v_lead^2 / (2 b_lead)))). A leader that will stop
+    well ahead asks for little braking, not for its own deceleration."""
+    dv = v - v_lead
+    if dv <= 0.0:
+        return 0.0
+    if b_lead <= 0.0 or 2.0 * room * b_lead < dv * v_lead:  # speeds meet before the leader stops
+        return b_lead + dv * dv / (2.0 * room)
+    return v * v / (2.0 * (room + v_lead * v_lead / (2.0 * b_lead)))
+
+
 ZIGZAG_LANE_MARGIN = 0.05  # [m] a weaver's body stays this far inside its lane lines
 
 

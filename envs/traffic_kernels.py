@@ -49,6 +49,7 @@ ABORT_DURATION = drivers.ABORT_DURATION  # [s]
 # The scalar formulas are envs.drivers' (the object engine's), compiled: one implementation of each.
 iidm = njit(cache=True)(drivers.iidm)
 min_jerk = njit(cache=True)(drivers.min_jerk)
+emergency_deceleration = njit(cache=True)(drivers.emergency_deceleration)
 
 
 @njit(cache=True)
@@ -75,13 +76,13 @@ def idm(f, p, r, lead):
         return iidm(v, v0, 0.0, a, b)
     gap = f[lead, F.X] - f[r, F.X] - (f[r, F.LENGTH] + f[lead, F.LENGTH]) / 2
     acc = iidm(v, v0, gap_ratio(f, p, v, f[lead, F.SPEED], gap), a, b)
-    dv = v - f[lead, F.SPEED]
-    if dv > 0.0:
-        # Emergency layer: at least the constant deceleration that stops the closing before the gap
-        # shrinks to EMERGENCY_GAP behind a leader that keeps braking as it does now.
-        lead_acc = f[lead, F.ACC] if f[lead, F.ACC] < 0.0 else 0.0
+    v_lead = max(f[lead, F.SPEED], 0.0)
+    if v > v_lead:
+        # Emergency layer: at least the constant deceleration that keeps EMERGENCY_GAP behind a
+        # leader that keeps braking as it does now until it stops (not forever).
+        b_lead = -f[lead, F.ACC] if f[lead, F.ACC] < 0.0 else 0.0
         room = gap - EMERGENCY_GAP
-        need = lead_acc - dv * dv / (2.0 * (room if room > 0.1 else 0.1))
+        need = -emergency_deceleration(v, v_lead, b_lead, room if room > 0.1 else 0.1)
         if need < -b and need < acc:
             acc = need
     return acc

@@ -371,6 +371,26 @@ def test_abort_for_a_merge_from_two_lanes_over(sandbox: Sandbox) -> None:
     assert box.tick("merge conflict ahead").decided[1][r, I.TARGET] == 1
 
 
+@pytest.mark.parametrize(
+    ("gap", "lead_speed", "most", "least"),
+    [
+        (211.0, 24.9, 0.0, -2.0),  # far behind a leader that will stop long before it is reached
+        (10.0, 24.0, -3.0, -7.0),  # close: the leader's stopping point, not its deceleration, sets it
+        (3.0, 22.0, None, None),  # a genuinely close emergency: full braking (the class's most)
+    ],
+)
+def test_emergency_layer_asks_whether_the_leader_stops_first(
+    sandbox: Sandbox, gap: float, lead_speed: float, most: float | None, least: float | None
+) -> None:
+    box, r = sandbox, sandbox.r
+    full = -box.f[r, F.BRAKE_MAX]
+    most, least = (full, full) if most is None else (most, least)
+    lead = box.place(box.use(), 1, gap + 5.0, lead_speed)  # two 5 m cars: bumper gap `gap`
+    box.f[lead, F.ACC] = -8.0  # braking hard
+    acc = box.tick(f"leader braking hard {gap} m ahead").decided[0][r, F.ACC]
+    assert least <= acc <= most
+
+
 def overtaking_setup(box: Sandbox) -> None:
     """r is due to decide behind a slow leader, with lane 0 blocked beside it: it wants lane 2."""
     box.due()

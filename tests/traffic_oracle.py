@@ -76,13 +76,30 @@ def _idm(f: np.ndarray, p: np.ndarray, r: np.ndarray, lead: np.ndarray) -> np.nd
     gap = _gap(f, r, ld)
     v_front = f[ld, F.SPEED]
     acc = _iidm(v, v0, np.where(has, _gap_ratio(f, p, v, v_front, gap), 0.0), a, b)
-    # Emergency layer: the constant deceleration that stops the closing EMERGENCY_GAP short of a
-    # leader that keeps braking as it does now, when that is harder than both b and IIDM.
-    dv = v - v_front
-    lead_acc = np.where(f[ld, F.ACC] < 0.0, f[ld, F.ACC], 0.0)
+    # Emergency layer: the constant deceleration that keeps EMERGENCY_GAP behind a leader braking as
+    # it does now until it stops, when that is harder than both b and IIDM.
+    v_lead = np.maximum(v_front, 0.0)
+    dv = v - v_lead
+    b_lead = np.where(f[ld, F.ACC] < 0.0, -f[ld, F.ACC], 0.0)
     room = gap - EMERGENCY_GAP
-    need = lead_acc - dv * dv / (2.0 * np.where(room > 0.1, room, 0.1))
+    room = np.where(room > 0.1, room, 0.1)
+    need = -_emergency_deceleration(v, v_lead, b_lead, room)
     return np.where(has & (dv > 0.0) & (need < -b) & (need < acc), need, acc)
+
+
+def _emergency_deceleration(
+    v: np.ndarray, v_lead: np.ndarray, b_lead: np.ndarray, room: np.ndarray
+) -> np.ndarray:
+    """envs.drivers.emergency_deceleration elementwise: the least constant deceleration keeping `room`
+    behind a leader braking at b_lead until it stops (the smaller gap of the speed match or the stop)."""
+    dv = v - v_lead
+    # Time to the speed match at deceleration b_lead + dv^2/(2 room) is 2 room / dv; the leader's stop
+    # v_lead / b_lead. Compared without dividing: 2 room b_lead < dv v_lead.
+    meet_first = (b_lead <= 0.0) | (2.0 * room * b_lead < dv * v_lead)
+    with _quiet():
+        at_stop = v * v / (2.0 * (room + v_lead * v_lead / (2.0 * np.where(b_lead > 0.0, b_lead, 1.0))))
+    at_match = b_lead + dv * dv / (2.0 * room)
+    return np.where(dv <= 0.0, 0.0, np.where(meet_first, at_match, at_stop))
 
 
 def _follower_acc(
