@@ -387,12 +387,11 @@ class ArrayRoad(Road):
         self.changed()
 
     def rows_table(self) -> tuple[np.ndarray, np.ndarray]:
-        """(rows, table) of every vehicle: x, lane, target lane, length, speed, crashed per row."""
+        """(rows, table) of every vehicle: x, lane, target lane, length, speed, crashed, y, width per row."""
         rows = self.traffic.alive_rows()
         f, i = self.traffic.f[rows], self.traffic.i[rows]
-        table = np.stack(
-            [f[:, F.X], i[:, I.LANE], i[:, I.TARGET], f[:, F.LENGTH], f[:, F.SPEED], i[:, I.CRASHED]], axis=1
-        ).astype(np.float64)
+        columns = [f[:, F.X], i[:, I.LANE], i[:, I.TARGET], f[:, F.LENGTH], f[:, F.SPEED], i[:, I.CRASHED]]
+        table = np.stack(columns + [f[:, F.Y], f[:, F.WIDTH]], axis=1).astype(np.float64)
         return rows, table
 
 

@@ -14,6 +14,8 @@ from roguesim.envs.drivers import is_heavy
 
 # Room a recycled vehicle needs ahead of and behind it in its new lane, bumper to bumper [m].
 _SPAWN_CLEARANCE = 12.0
+# Least distance from a recycled vehicle's body to any other body when it enters [m].
+SPAWN_BODY_CLEARANCE = 2.0
 # Rogue behaviours never drawn for a heavy vehicle (speed limiter; no truck sits on a bumper).
 LIGHT_ONLY = frozenset({"speeding", "tailgating"})
 _SPAWN_RIGHT_BONUS = 15.0  # [m]
@@ -68,16 +70,21 @@ def apportion(weights: Mapping[str, float], total: int) -> list[str]:
 
 
 def spawn_spot(
-    table: np.ndarray, x: float, length: float, heavy: bool, lanes: int
+    table: np.ndarray, x: float, length: float, width: float, heavy: bool, lanes: int, lane_width: float
 ) -> tuple[int, float | None, float, float] | None:
     """Where to enter near `x` (`table`: ArrayRoad.rows_table): the lane (never the leftmost for a
-    heavy vehicle) and position within 40 m of `x` with most room (counting vehicles heading into
-    the lane; right lanes preferred), with the speed of its nearest moving vehicle within 100 m and the
-    front-to-front room ahead. None when no place has `_SPAWN_CLEARANCE` of room and leaves its
-    follower a _SPAWN_HEADWAY."""
+    heavy vehicle) and position within 40 m of `x` with most room (counting every body that reaches
+    into the lane, mid-lane-change ones too, and vehicles heading into it; right lanes preferred),
+    with the speed of its nearest moving vehicle within 100 m and the front-to-front room ahead. None
+    when no place has `_SPAWN_CLEARANCE` of room along the lane, SPAWN_BODY_CLEARANCE to every body
+    and leaves its follower a _SPAWN_HEADWAY."""
     best = None
+    dy_all = np.abs(table[:, 6, None] - lane_width * np.arange(lanes)[None, :])  # (vehicles, lanes)
     for lane_id in range(1 if heavy and lanes > 1 else 0, lanes):
-        in_lane = (table[:, 1] == lane_id) | (table[:, 2] == lane_id)
+        dy = dy_all[:, lane_id]
+        reaches = dy < (lane_width + table[:, 7]) / 2  # some of the body is inside the lane's lines
+        in_lane = (table[:, 1] == lane_id) | (table[:, 2] == lane_id) | reaches
+        side = np.maximum(dy - (table[:, 7] + width) / 2, 0.0)  # lateral gap between the bodies
         for cx in x + _SPAWN_OFFSETS:
             d = table[:, 0] - cx
             room_all = np.abs(d) - (table[:, 3] + length) / 2
@@ -85,6 +92,9 @@ def spawn_spot(
             # Keep right: each lane further right counts as _SPAWN_RIGHT_BONUS more room.
             score = room + _SPAWN_RIGHT_BONUS * lane_id - abs(cx - x)
             if room < _SPAWN_CLEARANCE or (best is not None and score <= best[0]):
+                continue
+            clearance = np.hypot(np.maximum(room_all, 0.0), side)
+            if clearance.size and clearance.min() < SPAWN_BODY_CLEARANCE:
                 continue
             behind = in_lane & (d < 0)
             if behind.any():

@@ -331,11 +331,12 @@ class RogueHighwayEnv(HighwayEnv):
                 and self.steps % frames == 0
             ):
                 self.action_type.act(action)
+            # Recycling first: a vehicle entering the road is in this tick's collision check.
+            self._recycle()
             self.road.act()
             self.road.step(self.sim_dt)
             self.steps += 1
             self._record_collisions()
-            self._recycle()
             if frame < frames - 1:
                 self._automatic_rendering()
         self.enable_auto_render = False
@@ -396,7 +397,9 @@ class RogueHighwayEnv(HighwayEnv):
         there is no room there now."""
         half = self.config["traffic_length"] / 2
         edge = ego_x + (half if old_x < ego_x else -half)
-        spot = spawn_spot(table, edge, length, is_heavy(VEHICLE_CLASSES[vclass]), self.config["lanes_count"])
+        c = VEHICLE_CLASSES[vclass]
+        geometry = self.road.geometry
+        spot = spawn_spot(table, edge, length, c.width, is_heavy(c), geometry.lanes, geometry.lane_width)
         if spot is None:
             return None
         lane_id, speed, room_ahead, x = spot
