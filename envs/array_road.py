@@ -33,7 +33,14 @@ from roguesim.envs.traffic_arrays import (
     TrafficArrays,
     gather,
 )
-from roguesim.envs.traffic_kernels import collide, decide, lane_members, move, neighbours_at
+from roguesim.envs.traffic_kernels import (
+    collide,
+    decide,
+    lane_members,
+    lateral_reference,
+    move,
+    neighbours_at,
+)
 from roguesim.envs.vehicle_view import SEGMENT, VehicleGone, VehicleView
 
 
@@ -350,6 +357,11 @@ class ArrayRoad(Road):
         f[F.LENGTH], f[F.WIDTH] = c.length, c.width
         f[F.DIAG] = math.sqrt(c.length**2 + c.width**2)
         f[F.MOVE_START], f[F.MOVE_DUR] = -math.inf, f[F.LC_DUR] or 1.0
+        # On its lane-keeping wander's path from the start (its clock is 0), heading as it steers
+        # along it: no swerve onto the path in its first ticks.
+        wander, wander_rate = lateral_reference(t.f, row)
+        f[F.Y] += wander
+        f[F.HEADING] = math.asin(min(max(wander_rate / speed, -1.0), 1.0)) if speed > 1e-2 else 0.0
         # highway-env's IDMVehicle starts its lane-change timer at a position-dependent phase.
         f[F.TIMER] = (x + y) * math.pi % IDMVehicle.LANE_CHANGE_DELAY
         i[I.ALIVE], i[I.VID], i[I.KIND], i[I.VCLASS] = (

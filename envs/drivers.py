@@ -29,7 +29,10 @@ from roguesim.envs.traffic_arrays import F
 HEAVY_MASS_LIMIT = 3.5  # [t] classes heavier than this keep out of the leftmost lane
 HEAVY_MAX_SPEED = 25.0  # [m/s] speed limiter of goods vehicles over 3.5 t (90 km/h)
 EMERGENCY_GAP = 0.5  # [m] bumper gap the emergency layer of car following keeps
-ABORT_DURATION = 2.0  # [s] lateral move back into the lane of an aborted lane change
+ABORT_DURATION = 2.0  # [s] shortest lateral move back into the lane of an aborted lane change
+# [m/s2] most lateral acceleration of a lateral move's path (a lane change, an abort, a cut-in): a
+# move lasts at least long enough for it (move_duration); well inside tyre grip (about 8 m/s2).
+LATERAL_ACC_MAX = 3.0
 
 
 @dataclass(frozen=True)
@@ -99,6 +102,33 @@ def min_jerk(u: float) -> tuple[float, float]:
         return 0.0, 0.0
     u2 = u * u
     return u2 * u * (10.0 - 15.0 * u + 6.0 * u2), 30.0 * u2 * (1.0 - 2.0 * u + u2)
+
+
+def rate_ramp(u: float) -> tuple[float, float]:
+    """The quintic that leaves 0 at unit slope and comes to rest at 0 over u in [0, 1] (zero
+    curvature at both ends; min_jerk's companion for a move that starts moving) and its d/du."""
+    if u >= 1.0 or u <= 0.0:
+        return 0.0, (1.0 if u == 0.0 else 0.0)
+    u2 = u * u
+    return u * (
+        1.0 - 6.0 * u2 + 8.0 * u2 * u - 3.0 * u2 * u2
+    ), 1.0 - 18.0 * u2 + 32.0 * u2 * u - 15.0 * u2 * u2
+
+
+# Peaks of |d2/du2| of min_jerk (10 / sqrt 3, at u = (3 - sqrt 3) / 6) and of rate_ramp (at the root
+# u = (16 - sqrt 76) / 30 of its third derivative).
+_U_RATE_PEAK = (16.0 - math.sqrt(76.0)) / 30.0
+MIN_JERK_PEAK = 10.0 / math.sqrt(3.0)
+RATE_RAMP_PEAK = abs(-36.0 * _U_RATE_PEAK + 96.0 * _U_RATE_PEAK**2 - 60.0 * _U_RATE_PEAK**3)
+
+
+def move_duration(wanted: float, offset: float, rate: float) -> float:
+    """A lateral move's duration [s]: `wanted`, or longer where its path from `offset` [m] at `rate`
+    [m/s] to rest at 0 would peak above LATERAL_ACC_MAX (the smallest T with
+    MIN_JERK_PEAK |offset| / T^2 + RATE_RAMP_PEAK |rate| / T <= LATERAL_ACC_MAX)."""
+    d, v = abs(offset) * MIN_JERK_PEAK, abs(rate) * RATE_RAMP_PEAK
+    need = (v + math.sqrt(v * v + 4.0 * LATERAL_ACC_MAX * d)) / (2.0 * LATERAL_ACC_MAX)
+    return need if need > wanted else wanted
 
 
 def is_heavy(vclass: VehicleClass) -> bool:

@@ -72,7 +72,8 @@ def apportion(weights: Mapping[str, float], total: int) -> list[str]:
 def spawn_spot(
     table: np.ndarray, x: float, length: float, width: float, heavy: bool, lanes: int, lane_width: float
 ) -> tuple[int, float | None, float, float] | None:
-    """Where to enter near `x` (`table`: ArrayRoad.rows_table): the lane (never the leftmost for a
+    """Where a body of `length` and `width` (the lateral room it may take) enters near `x` (`table`:
+    ArrayRoad.rows_table): the lane (never the leftmost for a
     heavy vehicle) and position within 40 m of `x` with most room (counting every body that reaches
     into the lane, mid-lane-change ones too, and vehicles heading into it; right lanes preferred),
     with the speed of its nearest moving vehicle within 100 m and the front-to-front room ahead. None

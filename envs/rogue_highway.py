@@ -399,7 +399,10 @@ class RogueHighwayEnv(HighwayEnv):
         edge = ego_x + (half if old_x < ego_x else -half)
         c = VEHICLE_CLASSES[vclass]
         geometry = self.road.geometry
-        spot = spawn_spot(table, edge, length, c.width, is_heavy(c), geometry.lanes, geometry.lane_width)
+        # The entering body may start anywhere across its lane (it starts on its wander's path): the
+        # clearance is kept to the whole lane's width.
+        width = geometry.lane_width
+        spot = spawn_spot(table, edge, length, width, is_heavy(c), geometry.lanes, geometry.lane_width)
         if spot is None:
             return None
         lane_id, speed, room_ahead, x = spot

@@ -52,9 +52,10 @@ class FloatColumns(NamedTuple):
     N2_PH: int
     CLOCK: int  # [s] driver's clock
     TIMER: int  # [s] since the last lane-change decision
-    MOVE_START: int  # the running lateral move: start time, start offset, duration
+    MOVE_START: int  # the running lateral move: start time, start offset, duration, start rate
     MOVE_FROM: int
     MOVE_DUR: int
+    MOVE_RATE: int
     LATE_B: int  # tailgating: braking a late approach is planned with [m/s2]; 0 for IDM's s*
     CUT_RATE: int  # cut-in: rate, clearance, time gap, duration, time of the next attempt
     CUT_CLEAR: int

@@ -50,6 +50,8 @@ ABORT_DURATION = drivers.ABORT_DURATION  # [s]
 iidm = njit(cache=True)(drivers.iidm)
 min_jerk = njit(cache=True)(drivers.min_jerk)
 emergency_deceleration = njit(cache=True)(drivers.emergency_deceleration)
+rate_ramp = njit(cache=True)(drivers.rate_ramp)
+move_duration = njit(cache=True)(drivers.move_duration)
 
 
 @njit(cache=True)
@@ -319,11 +321,13 @@ def lateral_reference(f, r):
     a2 = f[r, F.N2_W] * t + f[r, F.N2_PH]
     offset = f[r, F.N1_AMP] * math.sin(a1) + f[r, F.N2_AMP] * math.sin(a2)
     rate = f[r, F.N1_AMP] * f[r, F.N1_W] * math.cos(a1) + f[r, F.N2_AMP] * f[r, F.N2_W] * math.cos(a2)
-    u = (t - f[r, F.MOVE_START]) / f[r, F.MOVE_DUR]
+    duration = f[r, F.MOVE_DUR]
+    u = (t - f[r, F.MOVE_START]) / duration
     if u < 1.0:
         ramp, slope = min_jerk(u)
-        offset += f[r, F.MOVE_FROM] * (1.0 - ramp)
-        rate -= f[r, F.MOVE_FROM] * slope / f[r, F.MOVE_DUR]
+        glide, glide_slope = rate_ramp(u)
+        offset += f[r, F.MOVE_FROM] * (1.0 - ramp) + f[r, F.MOVE_RATE] * duration * glide
+        rate += -f[r, F.MOVE_FROM] * slope / duration + f[r, F.MOVE_RATE] * glide_slope
     return offset, rate
 
 
@@ -338,14 +342,23 @@ def steering(f, i, width, r, target):
     lateral = f[r, F.Y] - target * width
     if target != i[r, I.MOVE_LANE]:
         aborted = f[r, F.CLOCK] - f[r, F.MOVE_START] < f[r, F.MOVE_DUR]
+        if aborted:
+            wanted = ABORT_DURATION
+        else:
+            wanted = f[r, F.CUT_DUR] if i[r, I.CUTTING] else f[r, F.LC_DUR]
+        # The new path goes on from the point and rate of the one steered along so far (an abort
+        # turns a sideways speed round, it does not stop it at once), relative to the new lane and
+        # the wander the driver keeps on top: the steering command does not jump.
+        path, path_rate = lateral_reference(f, r)
+        shift = (i[r, I.MOVE_LANE] - target) * width
         i[r, I.MOVE_LANE] = target
         f[r, F.MOVE_START] = f[r, F.CLOCK]
-        if aborted:
-            f[r, F.MOVE_DUR] = ABORT_DURATION
-        else:
-            f[r, F.MOVE_DUR] = f[r, F.CUT_DUR] if i[r, I.CUTTING] else f[r, F.LC_DUR]
-        f[r, F.MOVE_FROM] = 0.0
-        f[r, F.MOVE_FROM] = lateral - lateral_reference(f, r)[0]
+        f[r, F.MOVE_FROM] = f[r, F.MOVE_RATE] = 0.0
+        f[r, F.MOVE_DUR] = wanted
+        wander, wander_rate = lateral_reference(f, r)
+        f[r, F.MOVE_FROM] = shift + path - wander
+        f[r, F.MOVE_RATE] = path_rate - wander_rate
+        f[r, F.MOVE_DUR] = move_duration(wanted, f[r, F.MOVE_FROM], f[r, F.MOVE_RATE])
     offset, rate = lateral_reference(f, r)
     command = -KP_LATERAL * (lateral - offset) + rate
     v = f[r, F.SPEED]

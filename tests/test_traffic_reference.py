@@ -20,6 +20,7 @@ import traffic_oracle as reference
 
 from roguesim.envs import RogueHighwayEnv
 from roguesim.envs import traffic_kernels as kernels
+from roguesim.envs.drivers import move_duration
 from roguesim.envs.traffic_arrays import K_CUTIN, KIND_CODE, N_EVENT, E, F, I
 from roguesim.envs.traffic_kernels import ABORT_DURATION
 
@@ -153,12 +154,12 @@ def branches(f: np.ndarray, i: np.ndarray, tick: Tick) -> set[str]:
         "cut-in committed": bool(np.any(cutin & (i[:, I.CUTTING] == 1) & moving & (idd[:, I.CUTTING] == 1))),
         "cut-in ended": bool(np.any(cutin & (i[:, I.CUTTING] == 1) & (idd[:, I.CUTTING] == 0))),
         "cut-in move": bool(
-            np.any(started & (fd[:, F.MOVE_DUR] == fd[:, F.CUT_DUR]) & (idd[:, I.CUTTING] == 1))
+            np.any(started & (fd[:, F.MOVE_DUR] >= fd[:, F.CUT_DUR]) & (idd[:, I.CUTTING] == 1))
         ),
         "lane change": bool(
             np.any(decided & (i[:, I.LANE] == i[:, I.TARGET]) & (idd[:, I.TARGET] != i[:, I.TARGET]))
         ),
-        "abort": bool(np.any(started & (fd[:, F.MOVE_DUR] == ABORT_DURATION))),
+        "abort": bool(np.any(started & moving & (fd[:, F.MOVE_DUR] >= ABORT_DURATION))),
         "decision due": bool(np.any(decided & (fd[:, F.TIMER] == 0.0) & (f[:, F.TIMER] > f[:, F.LC_DELAY]))),
         "tailgater": bool(np.any(decided & (f[:, F.LATE_B] > 0))),
         "heavy next to lane 0": bool(np.any(decided & (i[:, I.HEAVY] == 1) & (i[:, I.LANE] == 1))),
@@ -358,8 +359,30 @@ def test_abort_when_the_target_lane_fills(sandbox: Sandbox) -> None:
     aborted = box.tick("lane change, target lane taken")
     f, i = aborted.decided
     assert i[r, I.TARGET] == 1 and i[r, I.MOVE_LANE] == 1
-    assert f[r, F.MOVE_DUR] == ABORT_DURATION and f[r, F.MOVE_START] == box.f[r, F.CLOCK]
+    assert f[r, F.MOVE_START] == box.f[r, F.CLOCK]
+    assert f[r, F.MOVE_DUR] == move_duration(ABORT_DURATION, f[r, F.MOVE_FROM], f[r, F.MOVE_RATE])
     assert f[r, F.MOVE_FROM] != 0.0  # the swerve back starts where the car is, not at the lane centre
+
+
+def test_an_aborted_lane_change_turns_back_within_the_lateral_limit(sandbox: Sandbox) -> None:
+    box, r = sandbox, sandbox.r
+    box.f[r, F.LC_DUR] = 4.0  # a brisk change: the fastest sideways speed when it aborts
+    box.changing_lane(2, elapsed=0.0)
+    box.f[r, F.Y] = box.width  # at the lane centre, the move just started
+    box.f[r, F.MOVE_FROM] = -box.width
+    ys = []
+    for tick in range(int(6.0 / box.dt)):
+        if tick == int(2.0 / box.dt):  # halfway across, at full sideways speed: a car pulls alongside
+            blocker = box.place(box.use(), 2, 1.0, float(box.f[r, F.SPEED]))
+            box.f[blocker, F.MOVE_START] = -math.inf
+        kernels.decide(box.f, box.i, box.lanes, box.width, np.zeros((box.f.shape[0], N_EVENT)))
+        kernels.move(box.f, box.i, box.lanes, box.width, box.dt)
+        ys.append(box.f[r, F.Y])
+    y = np.array(ys)
+    assert box.i[r, I.TARGET] == 1 and abs(y[-1] - box.width) < 0.3  # back in its lane
+    assert np.ptp(y) > 1.0  # it had got well across before turning back
+    lateral_acc = np.diff(y, 2) / box.dt**2
+    assert np.abs(lateral_acc).max() <= 4.0
 
 
 def test_abort_for_a_merge_from_two_lanes_over(sandbox: Sandbox) -> None:
@@ -485,7 +508,9 @@ def test_cut_in_into_the_most_urgent_gap(sandbox: Sandbox) -> None:
     assert e[E.GAP_REAR] == pytest.approx(gap_rear)
     assert e[E.BRAKING] == pytest.approx(kernels.follower_acc(box.f, box.i, r, rear, r))
     assert i[r, I.TARGET] == 2 and i[r, I.CUTTING] == 1 and f[r, F.CUT_NEXT] == math.inf
-    assert f[r, F.MOVE_DUR] == box.f[r, F.CUT_DUR]  # the cut-in's own, short lateral move
+    # The cut-in's own, short lateral move (longer only if it would swerve beyond LATERAL_ACC_MAX).
+    assert f[r, F.MOVE_DUR] == move_duration(box.f[r, F.CUT_DUR], f[r, F.MOVE_FROM], f[r, F.MOVE_RATE])
+    assert f[r, F.MOVE_DUR] < box.f[r, F.CUT_DUR] + 0.5
 
 
 def test_cut_in_refused_looks_again_in_a_second(sandbox: Sandbox) -> None:

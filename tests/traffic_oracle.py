@@ -15,7 +15,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from roguesim.envs.drivers import ABORT_DURATION, EMERGENCY_GAP
+from roguesim.envs.drivers import (
+    ABORT_DURATION,
+    EMERGENCY_GAP,
+    LATERAL_ACC_MAX,
+    MIN_JERK_PEAK,
+    RATE_RAMP_PEAK,
+)
 from roguesim.envs.traffic_arrays import K_CUTIN, N_EVENT, E, F, I
 from roguesim.envs.traffic_kernels import KP_HEADING, KP_LATERAL, LANE_MARGIN, MAX_STEERING
 
@@ -312,6 +318,22 @@ def _min_jerk(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ramp, slope
 
 
+def _rate_ramp(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """envs.drivers.rate_ramp elementwise: from unit slope at 0 to rest at 0 over u in [0, 1]."""
+    with _quiet():
+        inside = (u > 0.0) & (u < 1.0)
+        w = np.where(inside, u, 0.5)
+        glide = np.where(inside, w - 6.0 * w**3 + 8.0 * w**4 - 3.0 * w**5, 0.0)
+        slope = np.where(inside, 1.0 - 18.0 * w**2 + 32.0 * w**3 - 15.0 * w**4, np.where(u == 0.0, 1.0, 0.0))
+    return glide, slope
+
+
+def _move_duration(wanted: np.ndarray, offset: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """envs.drivers.move_duration elementwise: at least the T whose path peaks at LATERAL_ACC_MAX."""
+    d, v = np.abs(offset) * MIN_JERK_PEAK, np.abs(rate) * RATE_RAMP_PEAK
+    return np.maximum(wanted, (v + np.sqrt(v * v + 4.0 * LATERAL_ACC_MAX * d)) / (2.0 * LATERAL_ACC_MAX))
+
+
 def _lateral_reference(f: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Offset from the target lane's centre [m] rows `r` steer to, and its rate [m/s]."""
     t = f[r, F.CLOCK]
@@ -322,9 +344,13 @@ def _lateral_reference(f: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.nda
     duration, start = f[r, F.MOVE_DUR], f[r, F.MOVE_START]
     u = (t - start) / duration  # inf with no move yet (start -inf)
     ramp, slope = _min_jerk(u)
+    glide, glide_slope = _rate_ramp(u)
     gliding = u < 1.0
-    offset = np.where(gliding, offset + f[r, F.MOVE_FROM] * (1.0 - ramp), offset)
-    rate = np.where(gliding, rate - f[r, F.MOVE_FROM] * slope / duration, rate)
+    with _quiet():  # duration * glide: inf * 0 where there is no move
+        moved = f[r, F.MOVE_FROM] * (1.0 - ramp) + f[r, F.MOVE_RATE] * duration * glide
+        moved_rate = -f[r, F.MOVE_FROM] * slope / duration + f[r, F.MOVE_RATE] * glide_slope
+    offset = np.where(gliding, offset + moved, offset)
+    rate = np.where(gliding, rate + moved_rate, rate)
     return offset, rate
 
 
@@ -336,12 +362,20 @@ def _steering(f: np.ndarray, i: np.ndarray, width: float, r: np.ndarray, target:
     rn = r[new]
     aborted = f[rn, F.CLOCK] - f[rn, F.MOVE_START] < f[rn, F.MOVE_DUR]
     duration = np.where(i[rn, I.CUTTING] != 0, f[rn, F.CUT_DUR], f[rn, F.LC_DUR])
+    wanted = np.where(aborted, ABORT_DURATION, duration)
+    # The new path continues the old one's point and rate (in the new lane's frame, less the wander
+    # on top), lasting long enough to stay within LATERAL_ACC_MAX.
+    path, path_rate = _lateral_reference(f, rn)
+    shift = (i[rn, I.MOVE_LANE] - target[new]) * width
     i[rn, I.MOVE_LANE] = target[new]
     f[rn, F.MOVE_START] = f[rn, F.CLOCK]
-    f[rn, F.MOVE_DUR] = np.where(aborted, ABORT_DURATION, duration)
-    # The move starts where the vehicle is: its offset now less the wander it keeps on top.
     f[rn, F.MOVE_FROM] = 0.0
-    f[rn, F.MOVE_FROM] = lateral[new] - _lateral_reference(f, rn)[0]
+    f[rn, F.MOVE_RATE] = 0.0
+    f[rn, F.MOVE_DUR] = wanted
+    wander, wander_rate = _lateral_reference(f, rn)
+    f[rn, F.MOVE_FROM] = shift + path - wander
+    f[rn, F.MOVE_RATE] = path_rate - wander_rate
+    f[rn, F.MOVE_DUR] = _move_duration(wanted, f[rn, F.MOVE_FROM], f[rn, F.MOVE_RATE])
     offset, rate = _lateral_reference(f, r)
     command = -KP_LATERAL * (lateral - offset) + rate
     v = f[r, F.SPEED]
