@@ -26,6 +26,9 @@ START_RIGHT_WEIGHT = 0.25  # each lane further right holds this much more of the
 START_SLOT_SPARE = 1.25  # slots per lane at reset, as a multiple of the vehicles per lane
 # Least front-to-front time headway of a vehicle placed on the road (at reset or recycled) [s].
 START_HEADWAY = 1.2
+# Hardest a vehicle placed at reset may brake at its first decision [m/s2]: start speeds are lowered
+# until no closing speed asks for more (traffic_kernels.settle_start_speeds).
+START_LEAST_ACC = -1.0
 
 
 def capped_start_speeds(x: np.ndarray, lane: np.ndarray, length: np.ndarray, speed: np.ndarray) -> np.ndarray:

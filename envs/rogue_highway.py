@@ -34,6 +34,7 @@ from roguesim.envs.overlay import render_rgb_array
 from roguesim.envs.placement import (
     LIGHT_ONLY,
     START_HEADWAY,
+    START_LEAST_ACC,
     START_RIGHT_WEIGHT,
     START_SLOT_SPARE,
     apportion,
@@ -44,6 +45,7 @@ from roguesim.envs.placement import (
 from roguesim.envs.prediction_settings import default_prediction_config
 from roguesim.envs.predictor_setup import configured_predictor
 from roguesim.envs.traffic_arrays import F, I, RoadGeometry
+from roguesim.envs.traffic_kernels import settle_entry_speed, settle_start_speeds
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
 _DROPPED_KEYS = ("vehicles_count", "ego_spacing", "vehicles_density", "other_vehicles_type")
@@ -228,13 +230,16 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _cap_start_speeds(self) -> None:
         """Slow every vehicle down to a front-to-front time headway of at least START_HEADWAY to its
-        leader in the same lane (capped_start_speeds)."""
+        leader in the same lane (capped_start_speeds), then until none would brake harder than
+        START_LEAST_ACC at its first decision (settle_start_speeds: closing speeds)."""
         t = self.road.traffic
         rows = t.alive_rows()
         f = t.f
         f[rows, F.SPEED] = capped_start_speeds(
             f[rows, F.X], t.i[rows, I.LANE], f[rows, F.LENGTH], f[rows, F.SPEED]
         )
+        geometry = self.road.geometry
+        settle_start_speeds(f, t.i, geometry.lanes, geometry.lane_width, START_LEAST_ACC)
         if self.road.ego_external:
             self.vehicle.speed = float(f[0, F.SPEED])
         else:
@@ -380,6 +385,8 @@ class RogueHighwayEnv(HighwayEnv):
             old_vid = int(t.i[row, I.VID])
             road.remove_row(row)
             self._make_vehicle(kind, vclass, *entry, row=row)
+            # No faster follower has to brake hard for it (at worst it enters at that follower's speed).
+            settle_entry_speed(t.f, t.i, road.geometry.lanes, road.geometry.lane_width, row, START_LEAST_ACC)
             self._crash_times.pop(old_vid, None)
             _, table = road.rows_table()
 

@@ -370,6 +370,59 @@ def steering(f, i, width, r, target):
     return clip(math.atan(2 * math.tan(slip)), -MAX_STEERING, MAX_STEERING)
 
 
+# ----- start-up ------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def settle_start_speeds(f, i, lanes, width, least_acc):
+    """Slow placed kernel-driven rows down, lane by lane from the front, until none would brake
+    harder than `least_acc` (< 0) behind its leader at the first decision (closing speed included);
+    returns how many rows were slowed."""
+    members = lane_members(f, i, lanes, width)
+    rows, counts, _ = members
+    slowed = 0
+    for k in range(lanes):
+        for j in range(counts[k] - 2, -1, -1):  # the front row of the lane has no leader here
+            r = rows[k, j]
+            if i[r, I.EXTERNAL] or i[r, I.LANE] != k:
+                continue
+            lead = neighbours(f, members, k, r)[0]
+            if lead < 0 or idm(f, r, r, lead) >= least_acc:
+                continue
+            lo, hi = 0.0, f[r, F.SPEED]  # bisection: the fastest speed that brakes no harder
+            for _ in range(40):
+                f[r, F.SPEED] = 0.5 * (lo + hi)
+                if idm(f, r, r, lead) >= least_acc:
+                    lo = f[r, F.SPEED]
+                else:
+                    hi = f[r, F.SPEED]
+            f[r, F.SPEED] = lo
+            slowed += 1
+    return slowed
+
+
+@njit(cache=True)
+def settle_entry_speed(f, i, lanes, width, row, least_acc):
+    """Speed a vehicle entering at `row` up (to its follower's speed at most) until that follower
+    would brake no harder than `least_acc` for it at its next decision; True when it does not."""
+    members = lane_members(f, i, lanes, width)
+    rear = neighbours(f, members, i[row, I.LANE], row)[1]
+    if rear < 0 or follower_acc(f, i, row, rear, row) >= least_acc:
+        return True
+    lo, hi = f[row, F.SPEED], max(f[row, F.SPEED], f[rear, F.SPEED])
+    f[row, F.SPEED] = hi
+    if follower_acc(f, i, row, rear, row) < least_acc:
+        return False
+    for _ in range(40):  # bisection: the slowest entry speed that leaves the follower comfortable
+        f[row, F.SPEED] = 0.5 * (lo + hi)
+        if follower_acc(f, i, row, rear, row) >= least_acc:
+            hi = f[row, F.SPEED]
+        else:
+            lo = f[row, F.SPEED]
+    f[row, F.SPEED] = hi
+    return True
+
+
 # ----- one tick ------------------------------------------------------------------------------------------
 
 
@@ -457,4 +510,13 @@ def move(f, i, lanes, width, dt):
         i[r, I.LANE] = best
 
 
-__all__ = ["collide", "decide", "lane_members", "move", "neighbours", "neighbours_at"]
+__all__ = [
+    "collide",
+    "decide",
+    "lane_members",
+    "move",
+    "neighbours",
+    "neighbours_at",
+    "settle_entry_speed",
+    "settle_start_speeds",
+]
