@@ -28,6 +28,9 @@ from roguesim.envs.traffic_arrays import F
 
 HEAVY_MASS_LIMIT = 3.5  # [t] classes heavier than this keep out of the leftmost lane
 HEAVY_MAX_SPEED = 25.0  # [m/s] speed limiter of goods vehicles over 3.5 t (90 km/h)
+# [m/s2] added to a heavy vehicle's keep-right bias: it pulls out only to pass much slower traffic
+# and goes back at once (goods vehicles keep to the right-hand lanes).
+HEAVY_EXTRA_BIAS = 1.0
 EMERGENCY_GAP = 0.5  # [m] bumper gap the emergency layer of car following keeps
 ABORT_DURATION = 2.0  # [s] shortest lateral move back into the lane of an aborted lane change
 # [m/s2] most lateral acceleration of a lateral move's path (a lane change, an abort, a cut-in): a
@@ -45,7 +48,7 @@ class DriverModel:
     jam_distance: tuple[float, float] = (1.5, 3.0)  # IDM s0, bumper to bumper [m]
     politeness: tuple[float, float] = (0.1, 0.5)  # MOBIL p
     keep_right_bias: tuple[float, float] = (0.4, 0.6)  # MOBIL a_bias [m/s2]
-    lane_change_threshold: float = 0.5  # MOBIL a_th [m/s2]
+    lane_change_threshold: float = 1.5  # MOBIL a_th [m/s2] (calibrated: normal lane changes per veh-km)
     safe_braking: float = 2.0  # MOBIL b_safe: most braking a lane change may impose [m/s2]
     right_lookahead: float = 15.0  # [s] no move right onto a slower leader reached sooner than this
     lane_change_duration: tuple[float, float] = (4.0, 7.0)  # [s], whole lateral move
@@ -82,6 +85,7 @@ def draw_driver(
         for period in model.lane_noise_periods
     )
     if heavy:
+        params["KEEP_RIGHT_BIAS"] += HEAVY_EXTRA_BIAS
         params["MAX_SPEED"] = HEAVY_MAX_SPEED
         params["target_speed"] = min(target_speed, HEAVY_MAX_SPEED)
     return params
@@ -150,6 +154,30 @@ def iidm(v: float, v0: float, z: float, a: float, b: float) -> float:
         return free * (1.0 - z ** (2.0 * a / free))
     free = -b * (1.0 - (v0 / v) ** (a * 4.0 / b))
     return free + a * (1.0 - z * z) if z >= 1.0 else free
+
+
+ACC_COOLNESS = 0.99  # c of the ACC model: how much the constant-acceleration heuristic tempers IIDM
+
+
+def cah(v: float, v_lead: float, a_lead: float, gap: float, a: float) -> float:
+    """The constant-acceleration heuristic (Kesting, Treiber & Helbing 2010): the acceleration that
+    is just safe if the leader keeps its acceleration a_lead (capped at a) and neither reacts; speed
+    v, leader speed v_lead, bumper gap `gap`."""
+    al = a_lead if a_lead < a else a
+    den = v_lead * v_lead - 2.0 * gap * al
+    if v_lead * (v - v_lead) <= -2.0 * gap * al and den > 1e-9:  # the leader stops first
+        return v * v * al / den
+    dv = v - v_lead
+    return al - (dv * dv / (2.0 * gap) if dv > 0.0 else 0.0)
+
+
+def acc_model(a_iidm: float, a_cah: float, b: float) -> float:
+    """The ACC model (Treiber & Kesting, Traffic Flow Dynamics, 2013, sec. 11.3.7): IIDM, tempered
+    towards the heuristic when IIDM brakes harder (a cut-in at a short gap but no closing speed
+    needs no emergency braking); b is the comfortable deceleration."""
+    if a_iidm >= a_cah:
+        return a_iidm
+    return (1.0 - ACC_COOLNESS) * a_iidm + ACC_COOLNESS * (a_cah + b * math.tanh((a_iidm - a_cah) / b))
 
 
 def emergency_deceleration(v: float, v_lead: float, b_lead: float, room: float) -> float:
@@ -227,7 +255,7 @@ def draw_behaviour(
             "TIME_WANTED": draw(rng, s["time_wanted"]),
             "JAM_DISTANCE": draw(rng, s["jam_distance"]),
             "target_speed": draw(rng, s["speed_factor"]) * speed_limit,
-            "LANE_CHANGE_MIN_ACC_GAIN": 1.0,  # rather sits on a bumper than passes
+            "LANE_CHANGE_MIN_ACC_GAIN": 3.0,  # rather sits on a bumper than passes (normal: 1.5)
             "late_braking": draw(rng, s["approach_braking"]),
         }
     return {}

@@ -22,7 +22,9 @@ _SPAWN_RIGHT_BONUS = 15.0  # [m]
 # A recycled vehicle enters up to 40 m from the stretch's edge, leaving its follower a 1 s headway.
 _SPAWN_OFFSETS = np.arange(-40.0, 41.0, 5.0)  # [m]
 _SPAWN_HEADWAY = 1.0  # [s]
-START_RIGHT_WEIGHT = 0.25  # each lane further right holds this much more of the traffic at reset
+# Each lane further right holds this much more of the traffic at reset: the shares MOBIL's keep-right
+# bias settles to (4 lanes: 0.17, 0.22, 0.27, 0.35 from the left), so they hold through an episode.
+START_RIGHT_RATIO = 1.27
 START_SLOT_SPARE = 1.25  # slots per lane at reset, as a multiple of the vehicles per lane
 # Least front-to-front time headway of a vehicle placed on the road (at reset or recycled) [s].
 START_HEADWAY = 1.2
@@ -72,19 +74,44 @@ def apportion(weights: Mapping[str, float], total: int) -> list[str]:
     return [n for n, c in zip(names, counts) for _ in range(c)]
 
 
+def heavy_lanes_from(lanes: int) -> int:
+    """The left-most lane a heavy vehicle is placed in (at reset or recycled): the two right-most
+    lanes, never the leftmost (keep-right rules for goods vehicles; 0 on a one-lane road)."""
+    return 0 if lanes < 2 else max(1, lanes - 2)
+
+
+def lane_counts(weights: np.ndarray, total: int, capacity: np.ndarray) -> np.ndarray:
+    """`total` vehicles split over lanes in proportion to `weights` (largest remainders, right lanes
+    first on ties), none over its lane's `capacity`; what does not fit goes to the right-most lanes
+    with room."""
+    exact = total * weights / weights.sum()
+    counts = np.minimum(np.floor(exact).astype(np.int64), capacity)
+    order = sorted(range(len(weights)), key=lambda k: (-(exact[k] - np.floor(exact[k])), -k))
+    order += sorted(range(len(weights)), reverse=True)  # then any room left, right lanes first
+    for k in order:
+        if counts.sum() >= total:
+            break
+        if counts[k] < capacity[k]:
+            counts[k] += 1
+    while counts.sum() < total and (counts < capacity).any():
+        k = int(np.flatnonzero(counts < capacity)[-1])
+        counts[k] += min(capacity[k] - counts[k], total - counts.sum())
+    return counts
+
+
 def spawn_spot(
     table: np.ndarray, x: float, length: float, width: float, heavy: bool, lanes: int, lane_width: float
 ) -> tuple[int, float | None, float, float] | None:
     """Where a body of `length` and `width` (the lateral room it may take) enters near `x` (`table`:
-    ArrayRoad.rows_table): the lane (never the leftmost for a
-    heavy vehicle) and position within 40 m of `x` with most room (counting every body that reaches
-    into the lane, mid-lane-change ones too, and vehicles heading into it; right lanes preferred),
-    with the speed of its nearest moving vehicle within 100 m and the front-to-front room ahead. None
-    when no place has `_SPAWN_CLEARANCE` of room along the lane, SPAWN_BODY_CLEARANCE to every body
-    and leaves its follower a _SPAWN_HEADWAY."""
+    ArrayRoad.rows_table): the lane (for a heavy vehicle one of heavy_lanes_from's) and position
+    within 40 m of `x` with most room (counting every body reaching into the lane, mid-lane-change
+    ones too, and vehicles heading into it; right lanes preferred), with the speed of its nearest
+    moving vehicle within 100 m and the front-to-front room ahead. None when no place has
+    `_SPAWN_CLEARANCE` of room along the lane, SPAWN_BODY_CLEARANCE to every body and leaves its
+    follower a _SPAWN_HEADWAY."""
     best = None
     dy_all = np.abs(table[:, 6, None] - lane_width * np.arange(lanes)[None, :])  # (vehicles, lanes)
-    for lane_id in range(1 if heavy and lanes > 1 else 0, lanes):
+    for lane_id in range(heavy_lanes_from(lanes) if heavy else 0, lanes):
         dy = dy_all[:, lane_id]
         reaches = dy < (lane_width + table[:, 7]) / 2  # some of the body is inside the lane's lines
         in_lane = (table[:, 1] == lane_id) | (table[:, 2] == lane_id) | reaches

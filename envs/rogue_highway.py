@@ -35,11 +35,13 @@ from roguesim.envs.placement import (
     LIGHT_ONLY,
     START_HEADWAY,
     START_LEAST_ACC,
-    START_RIGHT_WEIGHT,
+    START_RIGHT_RATIO,
     START_SLOT_SPARE,
     apportion,
     capped_start_speeds,
     class_cdf,
+    heavy_lanes_from,
+    lane_counts,
     spawn_spot,
 )
 from roguesim.envs.prediction_settings import default_prediction_config
@@ -174,9 +176,8 @@ class RogueHighwayEnv(HighwayEnv):
         x_start = self._ego_x0() - length / 2
         ego_lane = cfg["initial_lane_id"] if cfg["initial_lane_id"] is not None else int(rng.integers(lanes))
         # Regular slots, a quarter more than needed (fewer if the stretch is full); the ego takes the
-        # middle slot of its lane, at the centre of the stretch. Keep right from the start: the
-        # slots used are drawn with weights growing to the right, so right lanes hold more vehicles
-        # (as MOBIL's bias settles).
+        # middle slot of its lane, at the centre of the stretch. Keep right from the start: each
+        # lane holds a share growing to the right (as MOBIL's bias settles), its slots drawn at random.
         need, room = math.ceil((n_other + 1) / lanes), int(length // SLOT_LENGTH)
         per_lane = max(need, min(math.ceil(START_SLOT_SPARE * need), room))
         if per_lane % 2 == 0:  # odd: the ego's middle slot is the centre of the stretch
@@ -184,9 +185,13 @@ class RogueHighwayEnv(HighwayEnv):
         spacing = length / per_lane
         slots_xy = [(k, x_start + (i + 0.5) * spacing) for k in range(lanes) for i in range(per_lane)]
         ego_slot = ego_lane * per_lane + per_lane // 2
-        others = np.array([i for i in range(len(slots_xy)) if i != ego_slot])
-        weights = np.array([1.0 + START_RIGHT_WEIGHT * slots_xy[i][0] for i in others])
-        slots = sorted(rng.choice(others, size=n_other, replace=False, p=weights / weights.sum()).tolist())
+        capacity = np.full(lanes, per_lane) - (np.arange(lanes) == ego_lane)
+        counts = lane_counts(START_RIGHT_RATIO ** np.arange(lanes, dtype=float), n_other, capacity)
+        slots = []
+        for k in range(lanes):
+            free = [j for j in range(k * per_lane, (k + 1) * per_lane) if j != ego_slot]
+            slots += rng.choice(free, size=int(counts[k]), replace=False).tolist()
+        slots.sort()
         kinds = ["normal"] * cfg["normal_vehicles_count"] + apportion(
             cfg["rogue"]["behaviours"], cfg["rogue_vehicles_count"]
         )
@@ -212,17 +217,20 @@ class RogueHighwayEnv(HighwayEnv):
         self._cap_start_speeds()
 
     def _keep_heavy_right(self, placed: list[list]) -> None:
-        """Swap every heavy vehicle placed in the leftmost lane with the nearest light, non-speeding
-        vehicle in another lane (the class mix is kept)."""
-        if self.config["lanes_count"] < 2:
+        """Swap every heavy vehicle placed left of heavy_lanes_from with the nearest light,
+        non-speeding vehicle in those lanes (the class mix is kept)."""
+        first = heavy_lanes_from(self.config["lanes_count"])
+        if first == 0:
             return
         for entry in placed:
-            if entry[1] != 0 or not is_heavy(VEHICLE_CLASSES[entry[3]]):
+            if entry[1] >= first or not is_heavy(VEHICLE_CLASSES[entry[3]]):
                 continue
             swap = [
                 other
                 for other in placed
-                if other[1] != 0 and other[2] not in LIGHT_ONLY and not is_heavy(VEHICLE_CLASSES[other[3]])
+                if other[1] >= first
+                and other[2] not in LIGHT_ONLY
+                and not is_heavy(VEHICLE_CLASSES[other[3]])
             ]
             if swap:
                 other = min(swap, key=lambda o: abs(o[0] - entry[0]))

@@ -51,6 +51,8 @@ iidm = njit(cache=True)(drivers.iidm)
 min_jerk = njit(cache=True)(drivers.min_jerk)
 emergency_deceleration = njit(cache=True)(drivers.emergency_deceleration)
 rate_ramp = njit(cache=True)(drivers.rate_ramp)
+cah = njit(cache=True)(drivers.cah)
+acc_model = njit(cache=True)(drivers.acc_model)
 move_duration = njit(cache=True)(drivers.move_duration)
 
 
@@ -69,7 +71,8 @@ def gap_ratio(f, p, v, v_front, gap):
 
 @njit(cache=True)
 def idm(f, p, r, lead):
-    """IIDM acceleration of row `r` behind row `lead` (-1: free road) with driver `p`'s parameters."""
+    """ACC-model acceleration (IIDM tempered by the constant-acceleration heuristic) of row `r`
+    behind row `lead` (-1: free road) with driver `p`'s parameters, and the emergency layer."""
     v = max(f[r, F.SPEED], 0.0)
     v0 = max(f[r, F.V0], 0.0)
     v0 = v0 if v0 > 1e-2 else 1e-2
@@ -77,8 +80,9 @@ def idm(f, p, r, lead):
     if lead < 0:
         return iidm(v, v0, 0.0, a, b)
     gap = f[lead, F.X] - f[r, F.X] - (f[r, F.LENGTH] + f[lead, F.LENGTH]) / 2
-    acc = iidm(v, v0, gap_ratio(f, p, v, f[lead, F.SPEED], gap), a, b)
     v_lead = max(f[lead, F.SPEED], 0.0)
+    acc = iidm(v, v0, gap_ratio(f, p, v, f[lead, F.SPEED], gap), a, b)
+    acc = acc_model(acc, cah(v, v_lead, f[lead, F.ACC], gap if gap > 0.1 else 0.1, a), b)
     if v > v_lead:
         # Emergency layer: at least the constant deceleration that keeps EMERGENCY_GAP behind a
         # leader that keeps braking as it does now until it stops (not forever).
@@ -466,6 +470,13 @@ def decide(f, i, lanes, width, events):
         acc = idm(f, r, r, neighbours(f, members, lane, r)[0])
         if lane != target:
             acc = min(acc, idm(f, r, r, neighbours(f, members, target, r)[0]))
+        # A vehicle ahead in the next lane heading into this one is followed from the start of its
+        # move (its signal and first sideways metres), not only once it is in the lane.
+        for k in (lane - 1, lane + 1):
+            if 0 <= k < lanes:
+                front = neighbours(f, members, k, r)[0]
+                if front >= 0 and targets[front] == lane:
+                    acc = min(acc, idm(f, r, r, front))
         new_acc[r] = clip(acc, -f[r, F.BRAKE_MAX], f[r, F.ACC_MAX])
     i[:, I.TARGET] = new_target
     f[:, F.ACC] = new_acc

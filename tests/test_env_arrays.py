@@ -128,10 +128,17 @@ def test_the_traffic_brakes_behind_a_braking_ego():
     _, rear = neighbours(road.traffic.f, members, 0, 0)
     assert rear > 0
     v0 = road.traffic.f[rear, F.SPEED]
-    for _ in range(40):  # hard braking for 2 s
+    for _ in range(90):  # hard braking (-5 m/s2) for 4.5 s, almost to a stop
         env.step(np.array([-1.0, 0.0], dtype=np.float32))
-    assert env.vehicle.speed < 20.0
-    assert road.traffic.f[rear, F.SPEED] < v0 - 3.0
+    assert env.vehicle.speed < 3.0
+    # The follower (90 m behind) brakes as the ego's stopping point, not its deceleration, asks.
+    assert road.traffic.f[rear, F.SPEED] < v0 - 6.0
+    gap = (
+        road.traffic.f[0, F.X]
+        - road.traffic.f[rear, F.X]
+        - (env.vehicle.LENGTH + road.traffic.f[rear, F.LENGTH]) / 2
+    )
+    assert gap > 10.0
     assert not road.traffic.i[rear, I.CRASHED]
 
 

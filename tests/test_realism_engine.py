@@ -4,7 +4,9 @@ tests/data/object_engine_stats.json is the object engine's realism report of the
 episodes (`roguesim stats --episodes 12 --seed 1000 --engine objects --json`, frozen when it was
 retired: its "_provenance" says when and at which commit). The object engine was the calibrated
 reference: its figures are the ones the realism issue's targets were met with. A metric passes when
-the two differ by no more than its allowance (absolute, or relative to the object engine's value).
+the two differ by no more than its allowance (absolute, or relative to the object engine's value);
+the metrics issue 23 changed on purpose (the file's "_departures", with the reason for each) must lie
+in their new ranges instead.
 """
 
 from __future__ import annotations
@@ -50,23 +52,50 @@ def metric(report: dict, path: tuple[str, ...]) -> float:
 
 
 def outside_tolerance(reference: dict, measured: dict) -> list[str]:
-    """One line per metric of `measured` further from `reference` than its allowance."""
+    """One line per metric of `measured` further from `reference` than its allowance, or, for a
+    metric changed on purpose since (the reference's "_departures"), outside its new range."""
+    departures = reference.get("_departures", {})
     out = []
     for label, path, allowance, relative in METRICS:
         a, b = metric(reference, path), metric(measured, path)
+        if label in departures:
+            lo, hi = departures[label]["range"]
+            if not lo <= b <= hi:
+                out.append(f"{label}: arrays {b:.3f}, outside its new range [{lo:g}, {hi:g}]")
+            continue
         limit = allowance * abs(a) if relative else allowance
         if not abs(b - a) <= limit:
             out.append(f"{label}: objects {a:.3f}, arrays {b:.3f}, allowed {limit:.3f}")
     return out
 
 
+def test_every_departure_names_a_metric_and_says_why():
+    departures = json.loads(FROZEN.read_text())["_departures"]
+    labels = {label for label, *_ in METRICS}
+    for label, entry in departures.items():
+        if label.startswith("_"):
+            continue
+        assert label in labels
+        lo, hi = entry["range"]
+        assert lo < hi and entry["why"]
+
+
 def test_the_comparison_fails_a_metric_outside_its_allowance():
     reference = json.loads(FROZEN.read_text())
-    assert outside_tolerance(reference, reference) == []
+    # The object engine's own figures, with the departures at values inside their new ranges.
     moved = json.loads(FROZEN.read_text())
+    moved["normal_headway_above_15ms"]["median"] = 1.58
+    moved["lane_changes"]["normal"]["per_vehicle_km"] = 0.26
+    moved["rogue"]["cutin"]["lane_changes_per_vehicle_hour"] = 69.0
+    assert outside_tolerance(reference, moved) == []
     moved["mean_speed"] *= 1.05  # 5 % against an allowance of 3 %
     moved["rogue"]["tailgating"]["headway_median"] += 0.09  # within 0.1
-    assert [line.split(":")[0] for line in outside_tolerance(reference, moved)] == ["mean speed [m/s]"]
+    moved["lane_changes"]["normal"]["per_vehicle_km"] = 0.5  # a departure: outside its new range
+    assert [line.split(":")[0] for line in outside_tolerance(reference, moved)] == [
+        "mean speed [m/s]",
+        "normal lane changes / vehicle-km",
+    ]
+    assert outside_tolerance(reference, reference) != []  # the object engine's lane changes departed
 
 
 @pytest.mark.slow

@@ -17,6 +17,7 @@ import numpy as np
 
 from roguesim.envs.drivers import (
     ABORT_DURATION,
+    ACC_COOLNESS,
     EMERGENCY_GAP,
     LATERAL_ACC_MAX,
     MIN_JERK_PEAK,
@@ -82,6 +83,10 @@ def _idm(f: np.ndarray, p: np.ndarray, r: np.ndarray, lead: np.ndarray) -> np.nd
     gap = _gap(f, r, ld)
     v_front = f[ld, F.SPEED]
     acc = _iidm(v, v0, np.where(has, _gap_ratio(f, p, v, v_front, gap), 0.0), a, b)
+    a_cah = _cah(v, np.maximum(v_front, 0.0), f[ld, F.ACC], np.where(gap > 0.1, gap, 0.1), a)
+    with _quiet():
+        tempered = (1.0 - ACC_COOLNESS) * acc + ACC_COOLNESS * (a_cah + b * np.tanh((acc - a_cah) / b))
+    acc = np.where(has & (acc < a_cah), tempered, acc)
     # Emergency layer: the constant deceleration that keeps EMERGENCY_GAP behind a leader braking as
     # it does now until it stops, when that is harder than both b and IIDM.
     v_lead = np.maximum(v_front, 0.0)
@@ -91,6 +96,17 @@ def _idm(f: np.ndarray, p: np.ndarray, r: np.ndarray, lead: np.ndarray) -> np.nd
     room = np.where(room > 0.1, room, 0.1)
     need = -_emergency_deceleration(v, v_lead, b_lead, room)
     return np.where(has & (dv > 0.0) & (need < -b) & (need < acc), need, acc)
+
+
+def _cah(v: np.ndarray, v_lead: np.ndarray, a_lead: np.ndarray, gap: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """envs.drivers.cah elementwise: the constant-acceleration heuristic's safe acceleration."""
+    al = np.minimum(a_lead, a)
+    den = v_lead * v_lead - 2.0 * gap * al
+    with _quiet():
+        slowing = v * v * al / np.where(den > 1e-9, den, 1.0)
+    dv = v - v_lead
+    closing = al - np.where(dv > 0.0, dv * dv / (2.0 * gap), 0.0)
+    return np.where((v_lead * dv <= -2.0 * gap * al) & (den > 1e-9), slowing, closing)
 
 
 def _emergency_deceleration(
@@ -429,6 +445,13 @@ def decide(f: np.ndarray, i: np.ndarray, lanes: int, width: float, events: np.nd
     lane = i[rows, I.LANE]
     acc = _idm(f, rows, rows, nb[0][lane, rows])
     acc = np.where(lane != target, np.minimum(acc, _idm(f, rows, rows, nb[0][target, rows])), acc)
+    # ... and behind the leader in a next lane when that one heads into this lane.
+    for side in (-1, 1):
+        k = lane + side
+        inside = (k >= 0) & (k < lanes)
+        front = np.where(inside, nb[0][np.clip(k, 0, lanes - 1), rows], -1)
+        merging = (front >= 0) & (targets[np.maximum(front, 0)] == lane)
+        acc = np.where(merging, np.minimum(acc, _idm(f, rows, rows, np.where(merging, front, -1))), acc)
     acc = np.minimum(np.maximum(acc, -f[rows, F.BRAKE_MAX]), f[rows, F.ACC_MAX])
     i[rows, I.TARGET] = target
     f[rows, F.ACC] = acc
