@@ -17,13 +17,13 @@ import numpy as np
 
 from roguesim.envs.snapshot import TrafficSnapshot
 from roguesim.envs.traffic_arrays import F, I
-from roguesim.predictor.cache import numba_cache_dir
 from roguesim.predictor.conflicts import (
     constant_velocity_paths,
     first_conflicts_with_cv,
     lookahead_conflicts,
     path_headings,
 )
+from roguesim.predictor.kernel_cache import numba_cache_dir
 
 
 class Bodies(NamedTuple):
@@ -69,7 +69,7 @@ def _compiled_bodies() -> Callable:
     return numba.njit(nogil=True, cache=True)(_bodies_kernel)
 
 
-def _bodies_kernel(f, i, live, cos_h, sin_h, rows):  # noqa: ANN001, ANN202
+def _bodies_kernel(f, i, live, cos_h, sin_h, rows):
     """id, x, y, vx, vy, heading, length, width of the live rows (velocity = speed * (cos, sin) of
     the heading)."""
     for r in range(live.shape[0]):
@@ -183,7 +183,7 @@ def _compiled_rows_of() -> Callable:
     return numba.njit(nogil=True, cache=True)(_rows_of_kernel)
 
 
-def _rows_of_kernel(table_ids, ids, out):  # noqa: ANN001, ANN202
+def _rows_of_kernel(table_ids, ids, out):
     """out[i] = last row of table_ids equal to ids[i], or -1: a scan for tens of ids against a
     hundred rows, a binary search in the sorted ids for large tables."""
     m = table_ids.shape[0]

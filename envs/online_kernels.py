@@ -6,7 +6,7 @@ from __future__ import annotations
 import functools
 from collections.abc import Callable
 
-from roguesim.predictor.cache import numba_cache_dir
+from roguesim.predictor.kernel_cache import numba_cache_dir
 
 
 @functools.cache
@@ -36,7 +36,7 @@ def _prepare_kernel(
     r_flat,
     r_last,
     r_pos,
-):  # noqa: ANN001, ANN202
+):
     """The position history, the fed vehicles' inputs and the ready vehicles' rows (`_advance`'s
     first lines and `_feed`'s gathers): the fed (age >= k) in road order get u (difference over k
     observations, / s, then the context), their state row slot * k + phase and whether it is
@@ -95,7 +95,7 @@ def _look_kernel(
     issued,
     sse,
     count,
-):  # noqa: ANN001, ANN202
+):
     """`_advance`'s last part: the look-ahead on the observation grid (`_to_observation_grid`; not
     ready: the current position), then `_score` (sums over vehicles in road order, as NumPy's
     reduction adds them) and `_issue`."""

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from roguesim.envs.traffic_arrays import KIND_CODE, F, I
-from roguesim.predictor.cache import numba_cache_dir
+from roguesim.predictor.kernel_cache import numba_cache_dir
 
 
 def road_kinematics(env: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -44,7 +44,7 @@ def _compiled_kinematics() -> Callable:
     return numba.njit(nogil=True, cache=True)(_kinematics_kernel)
 
 
-def _kinematics_kernel(f, i, live, cos_h, normal, rows, rogue):  # noqa: ANN001, ANN202
+def _kinematics_kernel(f, i, live, cos_h, normal, rows, rogue):
     """x, y, vx, lane, id, is_rogue of the live rows (vx = speed * cos(heading), ids and lanes as
     floats) and the rogue rows (not "normal", not the ego row 0)."""
     n_rogue = 0

@@ -20,6 +20,7 @@ from roguesim.envs.config import (
     VehicleClass,
     check_keys,
     merge_nested,
+    plain,
     scenario_defaults,
     validate,
 )
@@ -85,7 +86,7 @@ class RogueHighwayEnv(HighwayEnv):
 
     def __init__(self, config: dict | None = None, render_mode: str | None = None) -> None:
         # AbstractEnv.__init__ calls reset(), so everything reset() reads must exist before it.
-        self.online_predictor = None
+        self.online_predictor: OnlinePredictor | None = None
         # This step's conflict warnings as arrays (info["conflicts"] holds them as records).
         self.conflicts: dict = no_warnings()
         self.collisions: list[dict] = []
@@ -110,7 +111,7 @@ class RogueHighwayEnv(HighwayEnv):
         try:
             if config:
                 check_keys(config, self.config)
-                config = dict(config)
+                config = plain(dict(config))
                 if isinstance(config.get("rogue"), Mapping):
                     config["rogue"] = merge_nested(self.config["rogue"], config["rogue"], "rogue", _REPLACED)
                 if isinstance(config.get("vehicle_mix"), Mapping):

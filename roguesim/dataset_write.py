@@ -1,6 +1,6 @@
 """Writing dataset episodes: deterministic encoding, chunked streaming, and the two renames
 (data file, then the metadata file that marks the episode complete) through
-`roguesim.predictor.atomic`."""
+`roguesim.predictor.atomic_files`."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ from roguesim.dataset_schema import (
     units,
 )
 from roguesim.errors import RoguesimError
-from roguesim.predictor.atomic import atomic_path, atomic_write_bytes, temporary_path
+from roguesim.predictor.atomic_files import atomic_path, atomic_write_bytes, temporary_path
 
 # Parquet writer settings are fixed so the bytes depend on the data only (no timestamps, no
 # writer-chosen defaults that could change between calls).
@@ -282,6 +282,8 @@ def episode_is_complete(directory: str | os.PathLike[str], index: int, fmt: str)
     if not isinstance(meta, dict) or meta.get("data_format") != fmt:
         return False
     data_file = data_path(directory, index, fmt)
+    if meta.get("data_file") != data_file.name:  # edited to point elsewhere: not this episode's data
+        return False
     try:
         return data_file.stat().st_size == meta.get("data_bytes")
     except OSError:

@@ -15,11 +15,12 @@ import tempfile
 import threading
 from pathlib import Path
 from types import TracebackType
+from typing import cast
 
 import numpy as np
 
 from roguesim.errors import RoguesimError
-from roguesim.predictor.atomic import atomic_path, remove_stale_temporaries, temporary_path
+from roguesim.predictor.atomic_files import atomic_path, remove_stale_temporaries, temporary_path
 
 FORMATS = {".mp4": "mp4", ".gif": "gif"}
 _STOP = object()
@@ -175,7 +176,7 @@ class VideoWriter:
             if self._error is not None:
                 continue  # keep draining so the producer never blocks on a dead encoder
             try:
-                self._proc.stdin.write(item)  # type: ignore[arg-type]
+                self._proc.stdin.write(cast(bytes, item))  # only frames and _STOP are queued
             except (BrokenPipeError, OSError) as exc:
                 self._error = exc
         try:
@@ -259,11 +260,11 @@ class VideoWriter:
 
 def save_png(rgb: np.ndarray, path: str | os.PathLike[str]) -> Path:
     """Write an (H, W, 3) RGB frame as a PNG, atomically (temporary file, then rename)."""
-    import imageio.v3 as iio
+    from PIL import Image
 
     out = Path(path)
     out.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temporaries(out.parent)
     with atomic_path(out) as tmp:
-        iio.imwrite(tmp, np.ascontiguousarray(rgb), extension=".png")
+        Image.fromarray(np.ascontiguousarray(rgb, dtype=np.uint8)).save(tmp, format="PNG")
     return out

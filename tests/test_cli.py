@@ -31,6 +31,7 @@ def _run(args: list[str], **kwargs) -> subprocess.CompletedProcess:
     )
 
 
+@pytest.mark.slow
 def test_a_second_run_on_the_same_output_directory_is_refused(tmp_path):
     out = tmp_path / "data"
     first = start_cli(
@@ -55,6 +56,7 @@ def test_a_second_run_on_the_same_output_directory_is_refused(tmp_path):
     assert not lock.exists()
 
 
+@pytest.mark.slow
 def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
     out = tmp_path / "data"
     out.mkdir()
@@ -64,10 +66,20 @@ def test_a_lock_left_by_a_killed_run_is_taken_over(tmp_path):
     assert not (out / ".roguesim.lock").exists()
 
 
+# A process that takes the output lock of argv[1] the way a command does, and keeps it.
+HOLD_LOCK = (
+    "import sys, time; from roguesim.outputs import OutputLock; OutputLock(sys.argv[1]).acquire(); "
+    "print('held', flush=True); time.sleep(60)"
+)
+
+
+@pytest.mark.slow
 def test_a_render_to_a_video_another_run_is_writing_is_refused(tmp_path):
-    holder = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    holder = subprocess.Popen(
+        [sys.executable, "-c", HOLD_LOCK, str(tmp_path / "clip.mp4")], stdout=subprocess.PIPE
+    )
     try:
-        (tmp_path / ".clip.mp4.lock").write_text(f"{holder.pid}\n")
+        assert holder.stdout is not None and holder.stdout.readline() == b"held\n"
         proc = _run(
             ["render", "--out", str(tmp_path / "clip.mp4"), "--seconds", "0.5", "--size", "320x80"],
             capture_output=True,
@@ -98,6 +110,7 @@ def _closed(fd: int):  # type: ignore[no-untyped-def]
     return close
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "how", ["stdout-reader-gone", "stderr-reader-gone", "stdout-closed", "stderr-closed"]
 )
@@ -151,6 +164,7 @@ def _stderr_on_a_terminal(args: list[str]) -> tuple[int, str]:
     return proc.wait(timeout=180), shown.decode(errors="replace")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args, bar",
     [
@@ -162,6 +176,8 @@ def test_progress_bars_on_a_terminal_and_only_there(tmp_path, args, bar):
     out = ["--out", str(tmp_path / ("data" if args[0] == "generate" else "c.mp4"))]
     status, shown = _stderr_on_a_terminal([*args, *out])
     assert status == 0 and f"{bar}:" in shown and "%|" in shown
+    if args[0] == "render":  # counts the clip's 20 frames, not the simulation ahead of them
+        assert "/20 " in shown and "/160" not in shown
     status, quiet = _stderr_on_a_terminal(
         [*args, "--no-progress", "--out", str(tmp_path / "q" / out[1].split("/")[-1])]
     )

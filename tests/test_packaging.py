@@ -8,6 +8,8 @@ import textwrap
 from importlib.metadata import metadata, version
 from pathlib import Path
 
+import pytest
+
 import roguesim
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,6 +45,7 @@ def test_no_top_level_envs_or_predictor_is_installed() -> None:
     assert importlib.util.find_spec("roguesim.envs.rogue_highway") is not None
 
 
+@pytest.mark.slow
 def test_works_beside_a_user_folder_named_envs(tmp_path: Path) -> None:
     """A project with its own `envs/` and `predictor/` (common in RL code) keeps both working."""
     for name in ("envs", "predictor"):
@@ -66,3 +69,14 @@ def test_works_beside_a_user_folder_named_envs(tmp_path: Path) -> None:
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().splitlines()[-1] == "user envs | user predictor | roguesim.envs.rogue_highway"
+
+
+def test_the_checkout_package_finds_envs_and_predictor_beside_it() -> None:
+    """Run from the repository root, the folder roguesim/ is imported whatever is installed; it
+    must still find envs/ and predictor/ (a non-editable install used to fail there)."""
+    import roguesim
+
+    root = Path(roguesim.__file__).resolve().parent.parent
+    if not (root / "pyproject.toml").is_file():
+        pytest.skip("roguesim is imported from an installed copy, not a checkout")
+    assert str(root) in roguesim.__path__

@@ -7,10 +7,12 @@ the README, "Errors and guarantees"); here only what a unit test can afford to w
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from roguesim import envs
 
 
+@pytest.mark.slow
 def test_traffic_still_flows_after_two_and_a_half_minutes():
     """Seed 3 at the default density: without wreck clearing, by 2 min every lane near the ego was
     blocked by crashed cars that never left (the ego, stuck behind them, kept them in the stretch)."""
