@@ -407,13 +407,14 @@ def settle_start_speeds(f, i, lanes, width, least_acc):
 
 @njit(cache=True)
 def settle_entry_speed(f, i, lanes, width, row, least_acc):
-    """Speed a vehicle entering at `row` up (to its follower's speed at most) until that follower
-    would brake no harder than `least_acc` for it at its next decision; True when it does not."""
+    """Speed a vehicle entering at `row` up (to its follower's speed and its own limiter at most)
+    until that follower would brake no harder than `least_acc` for it at its next decision; True
+    when it does not."""
     members = lane_members(f, i, lanes, width)
     rear = neighbours(f, members, i[row, I.LANE], row)[1]
     if rear < 0 or follower_acc(f, i, row, rear, row) >= least_acc:
         return True
-    lo, hi = f[row, F.SPEED], max(f[row, F.SPEED], f[rear, F.SPEED])
+    lo, hi = f[row, F.SPEED], max(f[row, F.SPEED], min(f[rear, F.SPEED], f[row, F.VMAX]))
     f[row, F.SPEED] = hi
     if follower_acc(f, i, row, rear, row) < least_acc:
         return False

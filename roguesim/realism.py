@@ -50,6 +50,8 @@ class Trajectories:
     behaviour: np.ndarray  # str ("normal", a rogue behaviour, "ego"; NGSIM: "ngsim")
     crashed: np.ndarray  # bool
     desired_speed: np.ndarray | None = None  # [m/s], when the source knows it
+    acceleration: np.ndarray | None = None  # [m/s2] applied command, simulated traffic only
+    width: np.ndarray | None = None  # [m] body width, simulated traffic only
 
     def __post_init__(self) -> None:
         order = np.lexsort((self.time, self.vehicle_id, self.episode))
@@ -66,6 +68,8 @@ class Trajectories:
             "behaviour",
             "crashed",
             "desired_speed",
+            "acceleration",
+            "width",
         ):
             value = getattr(self, name)
             if value is not None:
@@ -334,12 +338,18 @@ def _headway_metrics(t: Trajectories, g: _Groups, lead: Leaders) -> dict:
             }
         )
     fast_normal = valid & (t.speed >= 15.0) & g.normal & g.cars
+    by_5 = []  # does the median rise with speed? (real traffic: it falls)
+    for lo in (20.0, 25.0):
+        h = lead.headway[valid & (t.speed >= lo) & (t.speed < lo + 5.0) & g.normal & g.cars]
+        by_5.append({"band": [lo, lo + 5.0], "samples": int(h.size), "median": _median(h)})
     return {
         "headways_normal_cars": bands,
         "normal_headway_above_15ms": {
             "median": _median(lead.headway[fast_normal]),
             "share_below_1s": _share(lead.headway[fast_normal] < 1.0),
+            "share_below_0_5s": _share(lead.headway[fast_normal] < 0.5),
         },
+        "headway_medians_by_5ms": by_5,
     }
 
 

@@ -22,7 +22,63 @@ def targets(rep: dict, extra: dict) -> list[TargetRow]:
     _traffic_targets(rows, rep, extra)
     _rogue_targets(rows, rep["rogue"], extra)
     _safety_targets(rows, rep)
+    if "simulator" in extra:
+        _simulator_targets(rows, rep, extra["simulator"], bool(extra.get("rogues", True)))
     return list(rows)
+
+
+def _simulator_targets(rows: _Rows, rep: dict, m: dict, rogues: bool) -> None:
+    """Issue 23's targets on the figures only simulated traffic gives (simulator_metrics)."""
+    full, full_max = m["braking_full_per_1000_km"], (5.0 if rogues else 0.5)
+    rows.add("braking at -8 m/s2 per 1000 normal veh-km", full, f"<= {full_max:g}", full <= full_max)
+    if not rogues:
+        hard = m["braking_hard_per_km"]
+        rows.add("braking below -4 m/s2 per normal veh-km", hard, "<= 0.005", hard <= 0.005)
+    rows.add("spawns overlapping a body", m["spawn_overlaps"], "0", m["spawn_overlaps"] == 0)
+    c = m["spawn_least_clearance"]
+    rows.add("spawns: least clearance to a body [m]", c, ">= 2", c >= 2.0 or m["spawns"] == 0)
+    rows.add("spawn-caused crashes", m["spawn_caused_crashes"], "0", m["spawn_caused_crashes"] == 0)
+    if not rogues:
+        lc = m["normal_lane_changes_per_km_settled"]
+        rows.add("normal lane changes per veh-km after 10 s", lc, "0.15-0.35", 0.15 <= lc <= 0.35)
+    a = m["startup_least_acceleration"]
+    rows.add("start-up: hardest normal braking in 2 s [m/s2]", a, ">= -3", a >= -3.0)
+    d = m["lane_share_largest_change"]
+    rows.add("lane shares 0-10 s vs 50-60 s: largest change", d, "<= 0.02", d <= 0.02)
+    hw = rep["normal_headway_above_15ms"]
+    h05 = hw.get("share_below_0_5s", float("nan"))
+    rows.add("normal headway > 15 m/s: share < 0.5 s", h05, "0.01-0.04", 0.01 <= h05 <= 0.04)
+    h1 = hw["share_below_1s"]
+    rows.add("normal headway > 15 m/s: share < 1 s (issue 23)", h1, "0.12-0.20", 0.12 <= h1 <= 0.20)
+    rise = _median_rise(rep)
+    rows.add("headway median rise 20-25 -> 25-30 m/s [s]", rise, "<= 0.1", rise <= 0.1)
+    if rogues:
+        share = m["cut_in_follower_share_below_-4"]
+        rows.add("cut-ins: follower brakes below -4 m/s2", share, "<= 0.20", share <= 0.20)
+        p95 = m["cut_in_lateral_acc_p95"]
+        rows.add("cut-ins: p95 lateral accel [m/s2]", p95, "<= 4", p95 <= 4.0)
+    lat_max, lat_p = m["normal_lateral_acc_max"], m["normal_lateral_acc_p999"]
+    rows.add("normal lateral accel: max [m/s2]", lat_max, "<= 4", lat_max <= 4.0)
+    rows.add("normal lateral accel: p99.9 [m/s2]", lat_p, "<= 2", lat_p <= 2.0)
+    if rogues:
+        above, mean = m["speeding_share_above_limit"], m["speeding_mean_over_limit"]
+        rows.add("speeding: share of time above limit", above, ">= 0.60", above >= 0.60)
+        rows.add("speeding: mean speed / limit", mean, ">= 1.10", mean >= 1.10)
+    free = m["normal_free_flow_share_above_limit"]
+    rows.add("normal cars in free flow: share above limit", free, "0.35-0.55", 0.35 <= free <= 0.55)
+    col = m["collisions_per_episode"]
+    rows.add("collisions per episode", col, "<= 0.05 (rogues off: 0)", col <= (0.05 if rogues else 0.0))
+    nn = m["collisions_between_normal_vehicles"]
+    rows.add("collisions between two normal vehicles", nn, "0", nn == 0)
+    second = m["heavy_second_lane_share"]
+    rows.add("heavy vehicles: share in lane 2 of 4", second, "<= 0.10", is_nan(second) or second <= 0.10)
+    rows.add("least speed [m/s]", m["least_speed"], ">= 0", m["least_speed"] >= 0.0)
+
+
+def _median_rise(rep: dict) -> float:
+    """How much the normal cars' median headway rises from the 20-25 to the 25-30 m/s band [s]."""
+    bands = {tuple(b["band"]): b["median"] for b in rep.get("headway_medians_by_5ms", [])}
+    return float(bands.get((25.0, 30.0), float("nan")) - bands.get((20.0, 25.0), float("nan")))
 
 
 def _traffic_targets(rows: _Rows, rep: dict, extra: dict) -> None:

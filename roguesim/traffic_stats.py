@@ -10,6 +10,7 @@ import numpy as np
 
 from roguesim.errors import RoguesimError
 from roguesim.realism import Trajectories
+from roguesim.simulator_metrics import simulator_metrics
 
 
 def simulate(
@@ -28,8 +29,10 @@ def simulate(
     if not rogues:
         cfg["rogue_vehicles_count"] = 0
     cols: dict[str, list] = {k: [] for k in ("episode", "time", "id", "x", "y", "speed", "lane", "len")}
-    cols.update(cls=[], beh=[], crashed=[], desired=[])
+    cols.update(cls=[], beh=[], crashed=[], desired=[], acc=[], width=[])
     cutins, cutins_refused = 0, 0
+    collisions: list[dict] = []
+    cut_in_events: list[tuple] = []
     env = envs.RogueHighwayEnv(config=cfg)
     limit = float(env.config["speed_limit"])
     try:
@@ -51,12 +54,16 @@ def simulate(
                 cols["beh"].append(snap.behaviour)
                 cols["crashed"].append(snap.crashed)
                 cols["desired"].append(desired_speeds(env))
+                cols["acc"].append(snap.acceleration)
+                cols["width"].append(snap.width)
                 if done:
                     break
                 _, _, terminated, truncated, info = env.step(1)
                 for event in info["cut_ins"]:
                     cutins += 1
                     cutins_refused += not event["mobil_accepts"]
+                    cut_in_events.append((e, float(info["time"]), event["vehicle_id"], event["follower_id"]))
+                collisions += [dict(record, episode=e) for record in info["collisions"]]
                 done = terminated or truncated
     finally:
         env.close()
@@ -76,9 +83,15 @@ def simulate(
         behaviour=np.where(cat["beh"].astype(str) == "ego", "normal", cat["beh"].astype(str)),
         crashed=cat["crashed"],
         desired_speed=cat["desired"],
+        acceleration=cat["acc"],
+        width=cat["width"],
     )
     hours = float(np.sum(traj.behaviour == "cutin") * traj.dt / 3600.0)
-    return traj, {"cut_ins": cutins, "cut_ins_mobil_refused": cutins_refused, "cutin_vehicle_hours": hours}
+    extra: dict[str, Any] = {"cut_ins": cutins, "cut_ins_mobil_refused": cutins_refused}
+    extra["cutin_vehicle_hours"] = hours
+    extra["rogues"] = bool(rogues and env.config["rogue_vehicles_count"] > 0)
+    extra["simulator"] = simulator_metrics(traj, collisions, cut_in_events, int(env.config["lanes_count"]))
+    return traj, extra
 
 
 def from_dataset(directory: str) -> Trajectories:
