@@ -35,10 +35,10 @@ class VehicleClass:
 VEHICLE_CLASSES: dict[str, VehicleClass] = {
     c.name: c
     for c in (
-        VehicleClass("small_car", 4.0, 1.8, 1.2, 6.0, 3.0, -3.0, 8.0, (0.85, 1.05)),
-        VehicleClass("car", 5.0, 2.0, 1.5, 6.0, 3.0, -3.0, 8.0, (0.85, 1.05)),
-        VehicleClass("suv", 5.4, 2.1, 2.2, 6.0, 2.6, -3.0, 8.0, (0.85, 1.00)),
-        VehicleClass("van", 6.0, 2.2, 3.0, 5.5, 2.0, -2.8, 7.0, (0.78, 0.92)),
+        VehicleClass("small_car", 4.0, 1.8, 1.2, 6.0, 3.0, -3.0, 8.0, (0.95, 1.20)),
+        VehicleClass("car", 5.0, 2.0, 1.5, 6.0, 3.0, -3.0, 8.0, (0.95, 1.20)),
+        VehicleClass("suv", 5.4, 2.1, 2.2, 6.0, 2.6, -3.0, 8.0, (0.92, 1.15)),
+        VehicleClass("van", 6.0, 2.2, 3.0, 5.5, 2.0, -2.8, 7.0, (0.85, 1.05)),
         VehicleClass("truck", 10.0, 2.5, 12.0, 5.0, 1.2, -2.5, 6.0, (0.72, 0.83)),
         VehicleClass("heavy_truck", 16.0, 2.6, 40.0, 4.5, 0.8, -2.0, 5.5, (0.70, 0.80)),
     )

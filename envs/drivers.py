@@ -48,7 +48,7 @@ class DriverModel:
     jam_distance: tuple[float, float] = (1.5, 3.0)  # IDM s0, bumper to bumper [m]
     politeness: tuple[float, float] = (0.1, 0.5)  # MOBIL p
     keep_right_bias: tuple[float, float] = (0.4, 0.6)  # MOBIL a_bias [m/s2]
-    lane_change_threshold: float = 1.5  # MOBIL a_th [m/s2] (calibrated: normal lane changes per veh-km)
+    lane_change_threshold: float = 1.8  # MOBIL a_th [m/s2] (calibrated: normal lane changes per veh-km)
     safe_braking: float = 2.0  # MOBIL b_safe: most braking a lane change may impose [m/s2]
     right_lookahead: float = 15.0  # [s] no move right onto a slower leader reached sooner than this
     lane_change_duration: tuple[float, float] = (4.0, 7.0)  # [s], whole lateral move

@@ -30,7 +30,7 @@ def targets(rep: dict, extra: dict) -> list[TargetRow]:
 def _simulator_targets(rows: _Rows, rep: dict, m: dict, rogues: bool) -> None:
     """Issue 23's targets on the figures only simulated traffic gives (simulator_metrics)."""
     full, full_max = m["braking_full_per_1000_km"], (5.0 if rogues else 0.5)
-    rows.add("braking at -8 m/s2 per 1000 normal veh-km", full, f"<= {full_max:g}", full <= full_max)
+    rows.add("braking at -8 m/s2 per 1000 normal veh-km", full, "<= 5 (rogues off: 0.5)", full <= full_max)
     if not rogues:
         hard = m["braking_hard_per_km"]
         rows.add("braking below -4 m/s2 per normal veh-km", hard, "<= 0.005", hard <= 0.005)
