@@ -8,6 +8,7 @@ import numpy as np
 from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim import envs
+from roguesim.envs.config import VEHICLE_CLASSES
 
 
 def run(steps: int, seed: int, **config) -> tuple[envs.RogueHighwayEnv, dict[int, list], list[dict]]:
@@ -119,8 +120,10 @@ def test_speeders_exceed_the_lane_limit_and_max_speed_normal_cars_do_not():
         speeds[rows[0][1]] += [r[5] for r in rows]
     assert max(speeds["speeding"]) > Vehicle.MAX_SPEED  # above highway-env's 40 m/s cap
     assert np.mean(np.array(speeds["speeding"]) > limit) > 0.5
-    # Normal drivers' desired speeds reach 1.05 x the limit at most.
-    assert max(speeds["normal"]) <= 1.05 * limit + 1e-6
+    # Normal drivers' desired speeds reach their classes' highest fraction of the limit at most.
+    top = max(c.speed_fraction[1] for c in VEHICLE_CLASSES.values())
+    assert top == 1.2
+    assert max(speeds["normal"]) <= top * limit + 1e-6 < max(speeds["speeding"])
 
 
 def _headways(tracks: dict[int, list], behaviour: str) -> np.ndarray:
@@ -156,5 +159,8 @@ def test_tailgaters_keep_much_shorter_headways():
     tail, normal = _headways(tracks, "tailgating"), _headways(tracks, "normal")
     assert tail.size > 200 and normal.size > 200
     assert 0.7 < np.median(normal) < 2.0  # drawn per driver, median 0.85 s plus the jam distance
-    assert np.median(tail) < 0.55 * np.median(normal)
-    assert np.percentile(tail, 25) < 0.8
+    # Much shorter at the short end; the median less so since tailgaters also follow vehicles that
+    # signal into their lane (issue 23) and normal cars drive nearly as fast as they want to.
+    assert np.median(tail) < 0.8 * np.median(normal)
+    assert np.percentile(tail, 25) < 0.6 * np.percentile(normal, 25)
+    assert np.percentile(tail, 10) < 0.3
