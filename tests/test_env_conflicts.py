@@ -125,7 +125,9 @@ def test_compiled_warnings_equal_the_numpy_reference_at_every_step() -> None:
     env = envs.RogueHighwayEnv(config=SMALL)
     env.reset(seed=2)
     warned = 0
-    for _ in range(160):
+    for step in range(1200):  # every step compared, until some have warned (and at least 160 steps)
+        if warned > 0 and step >= 160:
+            break
         env.step(None)
         p = env.online_predictor.current
         ref = conflict_warnings(

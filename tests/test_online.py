@@ -144,13 +144,14 @@ def test_straight_constant_speed_rogue_within_the_weights_own_evaluation() -> No
             "prediction": {"weights": "ngsim"},
         }
     )
-    env.reset(seed=2)
+    env.reset(seed=4)  # the ego starts in another lane than the rogue
     f, i = env.road.traffic.f, env.road.traffic.i
     row = int(env.road.traffic.alive_rows()[1])
     # Alone in its lane at its desired speed, IDM keeps it; the ego keeps pace in another lane so
     # the rogue is never recycled. No lateral wander: a truly straight path.
     f[row, F.V0] = f[row, F.SPEED]
     f[row, [F.N1_AMP, F.N2_AMP]] = 0.0
+    f[row, F.Y], f[row, F.HEADING] = env.road.geometry.lane_y(int(i[row, I.LANE])), 0.0  # off its wander
     f[0, F.V0] = f[0, F.SPEED] = f[row, F.SPEED]
     assert i[row, I.LANE] != i[0, I.LANE]
     track = []

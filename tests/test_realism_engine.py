@@ -88,12 +88,12 @@ def test_the_comparison_fails_a_metric_outside_its_allowance():
     moved["lane_changes"]["normal"]["per_vehicle_km"] = 0.26
     moved["rogue"]["cutin"]["lane_changes_per_vehicle_hour"] = 69.0
     assert outside_tolerance(reference, moved) == []
-    moved["mean_speed"] *= 1.05  # 5 % against an allowance of 3 %
+    moved["normal_lateral_sd"]["median"] += 0.03  # against an allowance of 0.02
     moved["rogue"]["tailgating"]["headway_median"] += 0.09  # within 0.1
     moved["lane_changes"]["normal"]["per_vehicle_km"] = 0.5  # a departure: outside its new range
     assert [line.split(":")[0] for line in outside_tolerance(reference, moved)] == [
-        "mean speed [m/s]",
         "normal lane changes / vehicle-km",
+        "normal lateral SD [m]",
     ]
     assert outside_tolerance(reference, reference) != []  # the object engine's lane changes departed
 
