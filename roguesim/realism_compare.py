@@ -38,12 +38,13 @@ def cell(target: dict | None) -> str:
 def table(paths: list[str], headers: list[str]) -> str:
     """The Markdown table of the targets of `paths` (columns titled `headers`)."""
     reports = [load_targets(p) for p in paths]
+    after_first = reports[1::2] + reports[0::2]  # the after reports' names, order and wanted ranges
     names: list[str] = []
-    for r in reports[1::2] + reports[0::2]:  # the after reports' order first
+    for r in after_first:
         names += [n for n in r if n not in names]
     lines = ["| target | wanted | " + " | ".join(headers) + " |", "|---|---|" + "---|" * len(headers)]
     for name in names:
-        wanted = next(r[name]["wanted"] for r in reports if name in r)
+        wanted = next(r[name]["wanted"] for r in after_first if name in r)
         lines.append(f"| {name} | {wanted} | " + " | ".join(cell(r.get(name)) for r in reports) + " |")
     return "\n".join(lines)
 
