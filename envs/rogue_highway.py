@@ -35,16 +35,20 @@ from roguesim.envs.overlay import render_rgb_array
 from roguesim.envs.placement import (
     LIGHT_ONLY,
     START_HEADWAY,
-    START_RIGHT_WEIGHT,
+    START_LEAST_ACC,
+    START_RIGHT_RATIO,
     START_SLOT_SPARE,
     apportion,
     capped_start_speeds,
     class_cdf,
+    heavy_lanes_from,
+    lane_counts,
     spawn_spot,
 )
 from roguesim.envs.prediction_settings import default_prediction_config
 from roguesim.envs.predictor_setup import ONLINE_PREDICTORS, LivePredictor, configured_predictor
 from roguesim.envs.traffic_arrays import F, I, RoadGeometry
+from roguesim.envs.traffic_kernels import settle_entry_speed, settle_start_speeds
 
 # Keys of HighwayEnv's config this scenario replaces with its own (see scenario_defaults).
 _DROPPED_KEYS = ("vehicles_count", "ego_spacing", "vehicles_density", "other_vehicles_type")
@@ -173,9 +177,8 @@ class RogueHighwayEnv(HighwayEnv):
         x_start = self._ego_x0() - length / 2
         ego_lane = cfg["initial_lane_id"] if cfg["initial_lane_id"] is not None else int(rng.integers(lanes))
         # Regular slots, a quarter more than needed (fewer if the stretch is full); the ego takes the
-        # middle slot of its lane, at the centre of the stretch. Keep right from the start: the
-        # slots used are drawn with weights growing to the right, so right lanes hold more vehicles
-        # (as MOBIL's bias settles).
+        # middle slot of its lane, at the centre of the stretch. Keep right from the start: each
+        # lane holds a share growing to the right (as MOBIL's bias settles), its slots drawn at random.
         need, room = math.ceil((n_other + 1) / lanes), int(length // SLOT_LENGTH)
         per_lane = max(need, min(math.ceil(START_SLOT_SPARE * need), room))
         if per_lane % 2 == 0:  # odd: the ego's middle slot is the centre of the stretch
@@ -183,9 +186,13 @@ class RogueHighwayEnv(HighwayEnv):
         spacing = length / per_lane
         slots_xy = [(k, x_start + (i + 0.5) * spacing) for k in range(lanes) for i in range(per_lane)]
         ego_slot = ego_lane * per_lane + per_lane // 2
-        others = np.array([i for i in range(len(slots_xy)) if i != ego_slot])
-        weights = np.array([1.0 + START_RIGHT_WEIGHT * slots_xy[i][0] for i in others])
-        slots = sorted(rng.choice(others, size=n_other, replace=False, p=weights / weights.sum()).tolist())
+        capacity = np.full(lanes, per_lane) - (np.arange(lanes) == ego_lane)
+        counts = lane_counts(START_RIGHT_RATIO ** np.arange(lanes, dtype=float), n_other, capacity)
+        slots = []
+        for k in range(lanes):
+            free = [j for j in range(k * per_lane, (k + 1) * per_lane) if j != ego_slot]
+            slots += rng.choice(free, size=int(counts[k]), replace=False).tolist()
+        slots.sort()
         kinds = ["normal"] * cfg["normal_vehicles_count"] + apportion(
             cfg["rogue"]["behaviours"], cfg["rogue_vehicles_count"]
         )
@@ -211,17 +218,20 @@ class RogueHighwayEnv(HighwayEnv):
         self._cap_start_speeds()
 
     def _keep_heavy_right(self, placed: list[list]) -> None:
-        """Swap every heavy vehicle placed in the leftmost lane with the nearest light, non-speeding
-        vehicle in another lane (the class mix is kept)."""
-        if self.config["lanes_count"] < 2:
+        """Swap every heavy vehicle placed left of heavy_lanes_from with the nearest light,
+        non-speeding vehicle in those lanes (the class mix is kept)."""
+        first = heavy_lanes_from(self.config["lanes_count"])
+        if first == 0:
             return
         for entry in placed:
-            if entry[1] != 0 or not is_heavy(VEHICLE_CLASSES[entry[3]]):
+            if entry[1] >= first or not is_heavy(VEHICLE_CLASSES[entry[3]]):
                 continue
             swap = [
                 other
                 for other in placed
-                if other[1] != 0 and other[2] not in LIGHT_ONLY and not is_heavy(VEHICLE_CLASSES[other[3]])
+                if other[1] >= first
+                and other[2] not in LIGHT_ONLY
+                and not is_heavy(VEHICLE_CLASSES[other[3]])
             ]
             if swap:
                 other = min(swap, key=lambda o: abs(o[0] - entry[0]))
@@ -229,13 +239,16 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _cap_start_speeds(self) -> None:
         """Slow every vehicle down to a front-to-front time headway of at least START_HEADWAY to its
-        leader in the same lane (capped_start_speeds)."""
+        leader in the same lane (capped_start_speeds), then until none would brake harder than
+        START_LEAST_ACC at its first decision (settle_start_speeds: closing speeds)."""
         t = self.road.traffic
         rows = t.alive_rows()
         f = t.f
         f[rows, F.SPEED] = capped_start_speeds(
             f[rows, F.X], t.i[rows, I.LANE], f[rows, F.LENGTH], f[rows, F.SPEED]
         )
+        geometry = self.road.geometry
+        settle_start_speeds(f, t.i, geometry.lanes, geometry.lane_width, START_LEAST_ACC)
         if self.road.ego_external:
             self.vehicle.speed = float(f[0, F.SPEED])
         else:
@@ -332,11 +345,12 @@ class RogueHighwayEnv(HighwayEnv):
                 and self.steps % frames == 0
             ):
                 self.action_type.act(action)
+            # Recycling first: a vehicle entering the road is in this tick's collision check.
+            self._recycle()
             self.road.act()
             self.road.step(self.sim_dt)
             self.steps += 1
             self._record_collisions()
-            self._recycle()
             if frame < frames - 1:
                 self._automatic_rendering()
         self.enable_auto_render = False
@@ -380,6 +394,8 @@ class RogueHighwayEnv(HighwayEnv):
             old_vid = int(t.i[row, I.VID])
             road.remove_row(row)
             self._make_vehicle(kind, vclass, *entry, row=row)
+            # No faster follower has to brake hard for it (at worst it enters at that follower's speed).
+            settle_entry_speed(t.f, t.i, road.geometry.lanes, road.geometry.lane_width, row, START_LEAST_ACC)
             self._crash_times.pop(old_vid, None)
             _, table = road.rows_table()
 
@@ -397,7 +413,12 @@ class RogueHighwayEnv(HighwayEnv):
         there is no room there now."""
         half = self.config["traffic_length"] / 2
         edge = ego_x + (half if old_x < ego_x else -half)
-        spot = spawn_spot(table, edge, length, is_heavy(VEHICLE_CLASSES[vclass]), self.config["lanes_count"])
+        c = VEHICLE_CLASSES[vclass]
+        geometry = self.road.geometry
+        # The entering body may start anywhere across its lane (it starts on its wander's path): the
+        # clearance is kept to the whole lane's width.
+        width = geometry.lane_width
+        spot = spawn_spot(table, edge, length, width, is_heavy(c), geometry.lanes, geometry.lane_width)
         if spot is None:
             return None
         lane_id, speed, room_ahead, x = spot

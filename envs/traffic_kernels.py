@@ -49,6 +49,11 @@ ABORT_DURATION = drivers.ABORT_DURATION  # [s]
 # The scalar formulas are envs.drivers' (the object engine's), compiled: one implementation of each.
 iidm = njit(cache=True)(drivers.iidm)
 min_jerk = njit(cache=True)(drivers.min_jerk)
+emergency_deceleration = njit(cache=True)(drivers.emergency_deceleration)
+rate_ramp = njit(cache=True)(drivers.rate_ramp)
+cah = njit(cache=True)(drivers.cah)
+acc_model = njit(cache=True)(drivers.acc_model)
+move_duration = njit(cache=True)(drivers.move_duration)
 
 
 @njit(cache=True)
@@ -66,7 +71,8 @@ def gap_ratio(f, p, v, v_front, gap):
 
 @njit(cache=True)
 def idm(f, p, r, lead):
-    """IIDM acceleration of row `r` behind row `lead` (-1: free road) with driver `p`'s parameters."""
+    """ACC-model acceleration (IIDM tempered by the constant-acceleration heuristic) of row `r`
+    behind row `lead` (-1: free road) with driver `p`'s parameters, and the emergency layer."""
     v = max(f[r, F.SPEED], 0.0)
     v0 = max(f[r, F.V0], 0.0)
     v0 = v0 if v0 > 1e-2 else 1e-2
@@ -74,14 +80,15 @@ def idm(f, p, r, lead):
     if lead < 0:
         return iidm(v, v0, 0.0, a, b)
     gap = f[lead, F.X] - f[r, F.X] - (f[r, F.LENGTH] + f[lead, F.LENGTH]) / 2
+    v_lead = max(f[lead, F.SPEED], 0.0)
     acc = iidm(v, v0, gap_ratio(f, p, v, f[lead, F.SPEED], gap), a, b)
-    dv = v - f[lead, F.SPEED]
-    if dv > 0.0:
-        # Emergency layer: at least the constant deceleration that stops the closing before the gap
-        # shrinks to EMERGENCY_GAP behind a leader that keeps braking as it does now.
-        lead_acc = f[lead, F.ACC] if f[lead, F.ACC] < 0.0 else 0.0
+    acc = acc_model(acc, cah(v, v_lead, f[lead, F.ACC], gap if gap > 0.1 else 0.1, a), b)
+    if v > v_lead:
+        # Emergency layer: at least the constant deceleration that keeps EMERGENCY_GAP behind a
+        # leader that keeps braking as it does now until it stops (not forever).
+        b_lead = -f[lead, F.ACC] if f[lead, F.ACC] < 0.0 else 0.0
         room = gap - EMERGENCY_GAP
-        need = lead_acc - dv * dv / (2.0 * (room if room > 0.1 else 0.1))
+        need = -emergency_deceleration(v, v_lead, b_lead, room if room > 0.1 else 0.1)
         if need < -b and need < acc:
             acc = need
     return acc
@@ -318,11 +325,13 @@ def lateral_reference(f, r):
     a2 = f[r, F.N2_W] * t + f[r, F.N2_PH]
     offset = f[r, F.N1_AMP] * math.sin(a1) + f[r, F.N2_AMP] * math.sin(a2)
     rate = f[r, F.N1_AMP] * f[r, F.N1_W] * math.cos(a1) + f[r, F.N2_AMP] * f[r, F.N2_W] * math.cos(a2)
-    u = (t - f[r, F.MOVE_START]) / f[r, F.MOVE_DUR]
+    duration = f[r, F.MOVE_DUR]
+    u = (t - f[r, F.MOVE_START]) / duration
     if u < 1.0:
         ramp, slope = min_jerk(u)
-        offset += f[r, F.MOVE_FROM] * (1.0 - ramp)
-        rate -= f[r, F.MOVE_FROM] * slope / f[r, F.MOVE_DUR]
+        glide, glide_slope = rate_ramp(u)
+        offset += f[r, F.MOVE_FROM] * (1.0 - ramp) + f[r, F.MOVE_RATE] * duration * glide
+        rate += -f[r, F.MOVE_FROM] * slope / duration + f[r, F.MOVE_RATE] * glide_slope
     return offset, rate
 
 
@@ -337,14 +346,23 @@ def steering(f, i, width, r, target):
     lateral = f[r, F.Y] - target * width
     if target != i[r, I.MOVE_LANE]:
         aborted = f[r, F.CLOCK] - f[r, F.MOVE_START] < f[r, F.MOVE_DUR]
+        if aborted:
+            wanted = ABORT_DURATION
+        else:
+            wanted = f[r, F.CUT_DUR] if i[r, I.CUTTING] else f[r, F.LC_DUR]
+        # The new path goes on from the point and rate of the one steered along so far (an abort
+        # turns a sideways speed round, it does not stop it at once), relative to the new lane and
+        # the wander the driver keeps on top: the steering command does not jump.
+        path, path_rate = lateral_reference(f, r)
+        shift = (i[r, I.MOVE_LANE] - target) * width
         i[r, I.MOVE_LANE] = target
         f[r, F.MOVE_START] = f[r, F.CLOCK]
-        if aborted:
-            f[r, F.MOVE_DUR] = ABORT_DURATION
-        else:
-            f[r, F.MOVE_DUR] = f[r, F.CUT_DUR] if i[r, I.CUTTING] else f[r, F.LC_DUR]
-        f[r, F.MOVE_FROM] = 0.0
-        f[r, F.MOVE_FROM] = lateral - lateral_reference(f, r)[0]
+        f[r, F.MOVE_FROM] = f[r, F.MOVE_RATE] = 0.0
+        f[r, F.MOVE_DUR] = wanted
+        wander, wander_rate = lateral_reference(f, r)
+        f[r, F.MOVE_FROM] = shift + path - wander
+        f[r, F.MOVE_RATE] = path_rate - wander_rate
+        f[r, F.MOVE_DUR] = move_duration(wanted, f[r, F.MOVE_FROM], f[r, F.MOVE_RATE])
     offset, rate = lateral_reference(f, r)
     command = -KP_LATERAL * (lateral - offset) + rate
     v = f[r, F.SPEED]
@@ -354,6 +372,60 @@ def steering(f, i, width, r, target):
     error = (heading_ref - f[r, F.HEADING] + math.pi) % (2 * math.pi) - math.pi
     slip = math.asin(clip(f[r, F.LENGTH] / 2 / speed * (KP_HEADING * error), -1.0, 1.0))
     return clip(math.atan(2 * math.tan(slip)), -MAX_STEERING, MAX_STEERING)
+
+
+# ----- start-up ------------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def settle_start_speeds(f, i, lanes, width, least_acc):
+    """Slow placed kernel-driven rows down, lane by lane from the front, until none would brake
+    harder than `least_acc` (< 0) behind its leader at the first decision (closing speed included);
+    returns how many rows were slowed."""
+    members = lane_members(f, i, lanes, width)
+    rows, counts, _ = members
+    slowed = 0
+    for k in range(lanes):
+        for j in range(counts[k] - 2, -1, -1):  # the front row of the lane has no leader here
+            r = rows[k, j]
+            if i[r, I.EXTERNAL] or i[r, I.LANE] != k:
+                continue
+            lead = neighbours(f, members, k, r)[0]
+            if lead < 0 or idm(f, r, r, lead) >= least_acc:
+                continue
+            lo, hi = 0.0, f[r, F.SPEED]  # bisection: the fastest speed that brakes no harder
+            for _ in range(40):
+                f[r, F.SPEED] = 0.5 * (lo + hi)
+                if idm(f, r, r, lead) >= least_acc:
+                    lo = f[r, F.SPEED]
+                else:
+                    hi = f[r, F.SPEED]
+            f[r, F.SPEED] = lo
+            slowed += 1
+    return slowed
+
+
+@njit(cache=True)
+def settle_entry_speed(f, i, lanes, width, row, least_acc):
+    """Speed a vehicle entering at `row` up (to its follower's speed and its own limiter at most)
+    until that follower would brake no harder than `least_acc` for it at its next decision; True
+    when it does not."""
+    members = lane_members(f, i, lanes, width)
+    rear = neighbours(f, members, i[row, I.LANE], row)[1]
+    if rear < 0 or follower_acc(f, i, row, rear, row) >= least_acc:
+        return True
+    lo, hi = f[row, F.SPEED], max(f[row, F.SPEED], min(f[rear, F.SPEED], f[row, F.VMAX]))
+    f[row, F.SPEED] = hi
+    if follower_acc(f, i, row, rear, row) < least_acc:
+        return False
+    for _ in range(40):  # bisection: the slowest entry speed that leaves the follower comfortable
+        f[row, F.SPEED] = 0.5 * (lo + hi)
+        if follower_acc(f, i, row, rear, row) >= least_acc:
+            hi = f[row, F.SPEED]
+        else:
+            lo = f[row, F.SPEED]
+    f[row, F.SPEED] = hi
+    return True
 
 
 # ----- one tick ------------------------------------------------------------------------------------------
@@ -399,6 +471,13 @@ def decide(f, i, lanes, width, events):
         acc = idm(f, r, r, neighbours(f, members, lane, r)[0])
         if lane != target:
             acc = min(acc, idm(f, r, r, neighbours(f, members, target, r)[0]))
+        # A vehicle ahead in the next lane heading into this one is followed from the start of its
+        # move (its signal and first sideways metres), not only once it is in the lane.
+        for k in (lane - 1, lane + 1):
+            if 0 <= k < lanes:
+                front = neighbours(f, members, k, r)[0]
+                if front >= 0 and targets[front] == lane:
+                    acc = min(acc, idm(f, r, r, front))
         new_acc[r] = clip(acc, -f[r, F.BRAKE_MAX], f[r, F.ACC_MAX])
     i[:, I.TARGET] = new_target
     f[:, F.ACC] = new_acc
@@ -443,4 +522,13 @@ def move(f, i, lanes, width, dt):
         i[r, I.LANE] = best
 
 
-__all__ = ["collide", "decide", "lane_members", "move", "neighbours", "neighbours_at"]
+__all__ = [
+    "collide",
+    "decide",
+    "lane_members",
+    "move",
+    "neighbours",
+    "neighbours_at",
+    "settle_entry_speed",
+    "settle_start_speeds",
+]

@@ -15,7 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from roguesim.envs.drivers import ABORT_DURATION, EMERGENCY_GAP
+from roguesim.envs.drivers import (
+    ABORT_DURATION,
+    ACC_COOLNESS,
+    EMERGENCY_GAP,
+    LATERAL_ACC_MAX,
+    MIN_JERK_PEAK,
+    RATE_RAMP_PEAK,
+)
 from roguesim.envs.traffic_arrays import K_CUTIN, N_EVENT, E, F, I
 from roguesim.envs.traffic_kernels import KP_HEADING, KP_LATERAL, LANE_MARGIN, MAX_STEERING
 
@@ -76,13 +83,45 @@ def _idm(f: np.ndarray, p: np.ndarray, r: np.ndarray, lead: np.ndarray) -> np.nd
     gap = _gap(f, r, ld)
     v_front = f[ld, F.SPEED]
     acc = _iidm(v, v0, np.where(has, _gap_ratio(f, p, v, v_front, gap), 0.0), a, b)
-    # Emergency layer: the constant deceleration that stops the closing EMERGENCY_GAP short of a
-    # leader that keeps braking as it does now, when that is harder than both b and IIDM.
-    dv = v - v_front
-    lead_acc = np.where(f[ld, F.ACC] < 0.0, f[ld, F.ACC], 0.0)
+    a_cah = _cah(v, np.maximum(v_front, 0.0), f[ld, F.ACC], np.where(gap > 0.1, gap, 0.1), a)
+    with _quiet():
+        tempered = (1.0 - ACC_COOLNESS) * acc + ACC_COOLNESS * (a_cah + b * np.tanh((acc - a_cah) / b))
+    acc = np.where(has & (acc < a_cah), tempered, acc)
+    # Emergency layer: the constant deceleration that keeps EMERGENCY_GAP behind a leader braking as
+    # it does now until it stops, when that is harder than both b and IIDM.
+    v_lead = np.maximum(v_front, 0.0)
+    dv = v - v_lead
+    b_lead = np.where(f[ld, F.ACC] < 0.0, -f[ld, F.ACC], 0.0)
     room = gap - EMERGENCY_GAP
-    need = lead_acc - dv * dv / (2.0 * np.where(room > 0.1, room, 0.1))
+    room = np.where(room > 0.1, room, 0.1)
+    need = -_emergency_deceleration(v, v_lead, b_lead, room)
     return np.where(has & (dv > 0.0) & (need < -b) & (need < acc), need, acc)
+
+
+def _cah(v: np.ndarray, v_lead: np.ndarray, a_lead: np.ndarray, gap: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """envs.drivers.cah elementwise: the constant-acceleration heuristic's safe acceleration."""
+    al = np.minimum(a_lead, a)
+    den = v_lead * v_lead - 2.0 * gap * al
+    with _quiet():
+        slowing = v * v * al / np.where(den > 1e-9, den, 1.0)
+    dv = v - v_lead
+    closing = al - np.where(dv > 0.0, dv * dv / (2.0 * gap), 0.0)
+    return np.where((v_lead * dv <= -2.0 * gap * al) & (den > 1e-9), slowing, closing)
+
+
+def _emergency_deceleration(
+    v: np.ndarray, v_lead: np.ndarray, b_lead: np.ndarray, room: np.ndarray
+) -> np.ndarray:
+    """envs.drivers.emergency_deceleration elementwise: the least constant deceleration keeping `room`
+    behind a leader braking at b_lead until it stops (the smaller gap of the speed match or the stop)."""
+    dv = v - v_lead
+    # Time to the speed match at deceleration b_lead + dv^2/(2 room) is 2 room / dv; the leader's stop
+    # v_lead / b_lead. Compared without dividing: 2 room b_lead < dv v_lead.
+    meet_first = (b_lead <= 0.0) | (2.0 * room * b_lead < dv * v_lead)
+    with _quiet():
+        at_stop = v * v / (2.0 * (room + v_lead * v_lead / (2.0 * np.where(b_lead > 0.0, b_lead, 1.0))))
+    at_match = b_lead + dv * dv / (2.0 * room)
+    return np.where(dv <= 0.0, 0.0, np.where(meet_first, at_match, at_stop))
 
 
 def _follower_acc(
@@ -295,6 +334,22 @@ def _min_jerk(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return ramp, slope
 
 
+def _rate_ramp(u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """envs.drivers.rate_ramp elementwise: from unit slope at 0 to rest at 0 over u in [0, 1]."""
+    with _quiet():
+        inside = (u > 0.0) & (u < 1.0)
+        w = np.where(inside, u, 0.5)
+        glide = np.where(inside, w - 6.0 * w**3 + 8.0 * w**4 - 3.0 * w**5, 0.0)
+        slope = np.where(inside, 1.0 - 18.0 * w**2 + 32.0 * w**3 - 15.0 * w**4, np.where(u == 0.0, 1.0, 0.0))
+    return glide, slope
+
+
+def _move_duration(wanted: np.ndarray, offset: np.ndarray, rate: np.ndarray) -> np.ndarray:
+    """envs.drivers.move_duration elementwise: at least the T whose path peaks at LATERAL_ACC_MAX."""
+    d, v = np.abs(offset) * MIN_JERK_PEAK, np.abs(rate) * RATE_RAMP_PEAK
+    return np.maximum(wanted, (v + np.sqrt(v * v + 4.0 * LATERAL_ACC_MAX * d)) / (2.0 * LATERAL_ACC_MAX))
+
+
 def _lateral_reference(f: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Offset from the target lane's centre [m] rows `r` steer to, and its rate [m/s]."""
     t = f[r, F.CLOCK]
@@ -305,9 +360,13 @@ def _lateral_reference(f: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.nda
     duration, start = f[r, F.MOVE_DUR], f[r, F.MOVE_START]
     u = (t - start) / duration  # inf with no move yet (start -inf)
     ramp, slope = _min_jerk(u)
+    glide, glide_slope = _rate_ramp(u)
     gliding = u < 1.0
-    offset = np.where(gliding, offset + f[r, F.MOVE_FROM] * (1.0 - ramp), offset)
-    rate = np.where(gliding, rate - f[r, F.MOVE_FROM] * slope / duration, rate)
+    with _quiet():  # duration * glide: inf * 0 where there is no move
+        moved = f[r, F.MOVE_FROM] * (1.0 - ramp) + f[r, F.MOVE_RATE] * duration * glide
+        moved_rate = -f[r, F.MOVE_FROM] * slope / duration + f[r, F.MOVE_RATE] * glide_slope
+    offset = np.where(gliding, offset + moved, offset)
+    rate = np.where(gliding, rate + moved_rate, rate)
     return offset, rate
 
 
@@ -319,12 +378,20 @@ def _steering(f: np.ndarray, i: np.ndarray, width: float, r: np.ndarray, target:
     rn = r[new]
     aborted = f[rn, F.CLOCK] - f[rn, F.MOVE_START] < f[rn, F.MOVE_DUR]
     duration = np.where(i[rn, I.CUTTING] != 0, f[rn, F.CUT_DUR], f[rn, F.LC_DUR])
+    wanted = np.where(aborted, ABORT_DURATION, duration)
+    # The new path continues the old one's point and rate (in the new lane's frame, less the wander
+    # on top), lasting long enough to stay within LATERAL_ACC_MAX.
+    path, path_rate = _lateral_reference(f, rn)
+    shift = (i[rn, I.MOVE_LANE] - target[new]) * width
     i[rn, I.MOVE_LANE] = target[new]
     f[rn, F.MOVE_START] = f[rn, F.CLOCK]
-    f[rn, F.MOVE_DUR] = np.where(aborted, ABORT_DURATION, duration)
-    # The move starts where the vehicle is: its offset now less the wander it keeps on top.
     f[rn, F.MOVE_FROM] = 0.0
-    f[rn, F.MOVE_FROM] = lateral[new] - _lateral_reference(f, rn)[0]
+    f[rn, F.MOVE_RATE] = 0.0
+    f[rn, F.MOVE_DUR] = wanted
+    wander, wander_rate = _lateral_reference(f, rn)
+    f[rn, F.MOVE_FROM] = shift + path - wander
+    f[rn, F.MOVE_RATE] = path_rate - wander_rate
+    f[rn, F.MOVE_DUR] = _move_duration(wanted, f[rn, F.MOVE_FROM], f[rn, F.MOVE_RATE])
     offset, rate = _lateral_reference(f, r)
     command = -KP_LATERAL * (lateral - offset) + rate
     v = f[r, F.SPEED]
@@ -378,6 +445,13 @@ def decide(f: np.ndarray, i: np.ndarray, lanes: int, width: float, events: np.nd
     lane = i[rows, I.LANE]
     acc = _idm(f, rows, rows, nb[0][lane, rows])
     acc = np.where(lane != target, np.minimum(acc, _idm(f, rows, rows, nb[0][target, rows])), acc)
+    # ... and behind the leader in a next lane when that one heads into this lane.
+    for side in (-1, 1):
+        k = lane + side
+        inside = (k >= 0) & (k < lanes)
+        front = np.where(inside, nb[0][np.clip(k, 0, lanes - 1), rows], -1)
+        merging = (front >= 0) & (targets[np.maximum(front, 0)] == lane)
+        acc = np.where(merging, np.minimum(acc, _idm(f, rows, rows, np.where(merging, front, -1))), acc)
     acc = np.minimum(np.maximum(acc, -f[rows, F.BRAKE_MAX]), f[rows, F.ACC_MAX])
     i[rows, I.TARGET] = target
     f[rows, F.ACC] = acc
