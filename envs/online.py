@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from roguesim.envs.errors import ConfigError
-from roguesim.envs.online_accuracy import accuracy_report, accuracy_table, park, score
+from roguesim.envs.online_accuracy import AccuracyReports, park, score
 from roguesim.envs.online_kernels import compiled_online
 from roguesim.envs.prediction_settings import (
     rate_plan,
@@ -68,7 +68,7 @@ _NEVER = np.iinfo(np.int64).min
 # ---- the online predictor ----------------------------------------------------------------------
 
 
-class OnlinePredictor:
+class OnlinePredictor(AccuracyReports):
     """Batched MNN memory states of every tracked rogue vehicle, stepped once per observation."""
 
     # Per-slot arrays (grown by _allocate): memory state per phase, positions, observations seen,
@@ -449,30 +449,6 @@ class OnlinePredictor:
             self._sse,
             self._count,
         )
-
-    def accuracy(self) -> dict:
-        """Running RMSE [m] per horizon since reset: MNN and constant velocity on the same predictions.
-
-        {"horizons": [s, ...], "mnn": [m or None, ...], "cv": [...], "count": [n, ...]}; None where no
-        prediction at that horizon has matured yet.
-        """
-        return accuracy_report(self.horizons_s, self._sse, self._count)
-
-    def rmse(self) -> dict[float, float]:
-        """Running MNN RMSE by horizon in seconds (NaN before any prediction matured)."""
-        acc = self.accuracy()
-        return {h: (float("nan") if v is None else v) for h, v in zip(acc["horizons"], acc["mnn"])}
-
-    def accuracy_table(self) -> str:
-        """The running accuracy as a printable table."""
-        return accuracy_table(self.accuracy())
-
-    def info(self) -> dict:
-        """What the env merges into each step's info: this step's predictions and the running accuracy."""
-        out = {"predictions": self.current.as_dict()}
-        if self.accuracy_enabled:
-            out["prediction_accuracy"] = self.accuracy()
-        return out
 
     # ---- introspection ---------------------------------------------------------------------------
 

@@ -95,3 +95,36 @@ def accuracy_table(acc: dict) -> str:
         row("predictions scored", acc["count"], str),
     ]
     return "\n".join(lines)
+
+
+class AccuracyReports:
+    """What both live predictors report: the running accuracy, its table, and the step's info."""
+
+    # Set by the predictor: the horizons scored [s], the running sums, this step's predictions.
+    horizons_s: tuple[float, ...]
+    accuracy_enabled: bool
+    current: Any
+    _sse: np.ndarray
+    _count: np.ndarray
+
+    def accuracy(self) -> dict:
+        """Running RMSE [m] per horizon since reset, the look-ahead's ("mnn") and constant velocity's:
+        {"horizons": [s, ...], "mnn": [m or None, ...], "cv": [...], "count": [n, ...]}; None where no
+        prediction at that horizon has matured yet."""
+        return accuracy_report(self.horizons_s, self._sse, self._count)
+
+    def rmse(self) -> dict[float, float]:
+        """Running look-ahead RMSE by horizon in seconds (NaN before any prediction matured)."""
+        acc = self.accuracy()
+        return {h: (float("nan") if v is None else v) for h, v in zip(acc["horizons"], acc["mnn"])}
+
+    def accuracy_table(self) -> str:
+        """The running accuracy as a printable table."""
+        return accuracy_table(self.accuracy())
+
+    def info(self) -> dict:
+        """What the env merges into each step's info: this step's predictions and the running accuracy."""
+        out = {"predictions": self.current.as_dict()}
+        if self.accuracy_enabled:
+            out["prediction_accuracy"] = self.accuracy()
+        return out

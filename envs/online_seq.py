@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from roguesim.envs.errors import ConfigError
-from roguesim.envs.online_accuracy import accuracy_report, accuracy_table, park, score
+from roguesim.envs.online_accuracy import AccuracyReports, park, score
 from roguesim.envs.prediction_settings import RATE_TOL, whole_steps
 from roguesim.envs.predictions import Predictions
 from roguesim.envs.road_kinematics import traffic_frame
@@ -38,7 +38,7 @@ HORIZONS_S = (1.0, 2.0, 3.0, 4.0, 5.0)
 _NEVER = np.iinfo(np.int64).min  # "no prediction parked here"
 
 
-class SeqOnlinePredictor:
+class SeqOnlinePredictor(AccuracyReports):
     """The sequence MNN's look-ahead distribution of every rogue vehicle, one `update` per env step."""
 
     # Per-slot arrays (grown by _allocate): vehicle id, last observed position, and the ring of
@@ -190,26 +190,6 @@ class SeqOnlinePredictor:
         self._slot_id[rows[new]] = ids[new]
         self._issued[rows[new]] = _NEVER
         return rows
-
-    def accuracy(self) -> dict:
-        """Running RMSE [m] per horizon since reset: the mixture mean and constant velocity."""
-        return accuracy_report(self.horizons_s, self._sse, self._count)
-
-    def rmse(self) -> dict[float, float]:
-        """Running RMSE of the mixture mean by horizon in seconds (NaN before any prediction matured)."""
-        acc = self.accuracy()
-        return {h: (float("nan") if v is None else v) for h, v in zip(acc["horizons"], acc["mnn"])}
-
-    def accuracy_table(self) -> str:
-        """The running accuracy as a printable table."""
-        return accuracy_table(self.accuracy())
-
-    def info(self) -> dict:
-        """What the env merges into each step's info: this step's predictions and the running accuracy."""
-        out = {"predictions": self.current.as_dict()}
-        if self.accuracy_enabled:
-            out["prediction_accuracy"] = self.accuracy()
-        return out
 
     @property
     def tracked(self) -> int:

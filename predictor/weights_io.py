@@ -185,7 +185,15 @@ def _meta_value(meta: dict, key: str, kind: type, where: str, default):
 
 # What NumPy's zip reader raises on a damaged archive: zipfile raises NotImplementedError for a
 # member stored with a compression method it lacks and RuntimeError for an encrypted one.
-_DAMAGED = (OSError, ValueError, EOFError, zipfile.BadZipFile, zlib.error, NotImplementedError, RuntimeError)
+_DAMAGED = (
+    OSError,
+    ValueError,
+    EOFError,
+    zipfile.BadZipFile,
+    zlib.error,
+    RuntimeError,
+    NotImplementedError,
+)
 _SCALARS = ("format", "format_version", "hidden_size", "a", "dt", "meta")
 
 
