@@ -325,32 +325,37 @@ def _tanh(z):
 """
 
 
-def _kernel_source(H: int) -> str:  # noqa: C901  (writes one unrolled kernel per hidden size)
-    """Python source of the learning-rule kernel unrolled for H hidden neurons."""
+class _Source:
+    """Lines of generated Python source, each at an indentation depth."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+
+    def emit(self, depth: int, *statements: str) -> None:
+        """Append `statements`, indented `depth` levels."""
+        self.lines.extend("    " * depth + st for st in statements)
+
+
+def _src_load(src: _Source, H: int) -> None:
+    """The kernel's signature and its parameters read into locals."""
     P, J = range(2), range(H)  # input/output index p (2 of each), hidden index j
-    lines: list[str] = []
-
-    def emit(depth: int, *statements: str) -> None:
-        lines.extend("    " * depth + st for st in statements)
-
-    emit(
+    src.emit(
         0,
         "def kernel(W_i, F_i, W_h, F_h, alpha_i, alpha_h, alpha_L, beta, a, x, starts, "
         "lengths, order, warmup, eta, eta_mem, hidden_weight, sse):",
     )
-    # Parameters into locals.
     for p in P:
         for j in J:
-            emit(
+            src.emit(
                 1,
                 f"wi{p}_{j} = W_i[{p}, {j}]",
                 f"fi{p}_{j} = F_i[{p}, {j}]",
                 f"wh{j}_{p} = W_h[{j}, {p}]",
                 f"fh{j}_{p} = F_h[{j}, {p}]",
             )
-        emit(1, f"ai{p} = alpha_i[{p}]", f"aL{p} = alpha_L[{p}]", f"b{p} = beta[{p}]")
-    emit(1, *(f"ah{j} = alpha_h[{j}]" for j in J))
-    emit(
+        src.emit(1, f"ai{p} = alpha_i[{p}]", f"aL{p} = alpha_L[{p}]", f"b{p} = beta[{p}]")
+    src.emit(1, *(f"ah{j} = alpha_h[{j}]" for j in J))
+    src.emit(
         1,
         "inv_a = 1.0 / a",
         "hw0 = hidden_weight[0]",
@@ -359,24 +364,28 @@ def _kernel_source(H: int) -> str:  # noqa: C901  (writes one unrolled kernel pe
         "sse1 = 0.0",
         "updates = 0",
     )
-    emit(1, "for visit in range(order.shape[0]):")
-    emit(2, "k = order[visit]", "s0 = starts[k]", "length = lengths[k]")
+
+
+def _src_forward(src: _Source, H: int) -> None:
+    """The loop over tracks and presentations, with fresh memories per track, and the forward pass."""
+    P, J = range(2), range(H)
+    src.emit(1, "for visit in range(order.shape[0]):")
+    src.emit(2, "k = order[visit]", "s0 = starts[k]", "length = lengths[k]")
     # Fresh memories at the start of each pass over a track.
     for p in P:
-        emit(2, f"ni{p} = 0.0", f"vi{p} = 0.0", f"nL{p} = 0.0", f"vL{p} = 0.0")
+        src.emit(2, f"ni{p} = 0.0", f"vi{p} = 0.0", f"nL{p} = 0.0", f"vL{p} = 0.0")
     for j in J:
-        emit(2, f"nh{j} = 0.0", f"vh{j} = 0.0")
-    emit(2, "for t in range(warmup + length - 1):")
-    emit(3, "row = s0 if t < warmup else s0 + t - warmup", "x0 = x[row, 0]", "x1 = x[row, 1]")
-    # Forward pass.
+        src.emit(2, f"nh{j} = 0.0", f"vh{j} = 0.0")
+    src.emit(2, "for t in range(warmup + length - 1):")
+    src.emit(3, "row = s0 if t < warmup else s0 + t - warmup", "x0 = x[row, 0]", "x1 = x[row, 1]")
     for p in P:
-        emit(
+        src.emit(
             3,
             f"nvi{p} = ai{p} * ni{p} + (1.0 - ai{p}) * vi{p}",
             f"nvL{p} = aL{p} * nL{p} + (1.0 - aL{p}) * vL{p}",
         )
     for j in J:
-        emit(
+        src.emit(
             3,
             f"nvh{j} = ah{j} * nh{j} + (1.0 - ah{j}) * vh{j}",
             f"th{j} = _tanh(((x0 * wi0_{j} + x1 * wi1_{j}) + (nvi0 * fi0_{j} + nvi1 * fi1_{j})) * inv_a)",
@@ -385,10 +394,14 @@ def _kernel_source(H: int) -> str:  # noqa: C901  (writes one unrolled kernel pe
     for p in P:
         w_sum = " + ".join(f"nnh{j} * wh{j}_{p}" for j in J)
         f_sum = " + ".join(f"nvh{j} * fh{j}_{p}" for j in J)
-        emit(3, f"nnL{p} = ({w_sum}) + ({f_sum}) + b{p} * nvL{p}")
-    # Learning update (skipped during the warm-up presentations).
-    emit(3, "if t >= warmup:")
-    emit(
+        src.emit(3, f"nnL{p} = ({w_sum}) + ({f_sum}) + b{p} * nvL{p}")
+
+
+def _src_update(src: _Source, H: int) -> None:
+    """The learning update (skipped during the warm-up presentations)."""
+    P, J = range(2), range(H)
+    src.emit(3, "if t >= warmup:")
+    src.emit(
         4,
         "drow = s0 + t - warmup + 1",
         "eL0 = nnL0 - x[drow, 0]",
@@ -399,14 +412,14 @@ def _kernel_source(H: int) -> str:  # noqa: C901  (writes one unrolled kernel pe
         "eb1 = hw1 * eL1",
     )
     for j in J:
-        emit(
+        src.emit(
             4,
             f"eh{j} = (1.0 - th{j} * th{j}) * (wh{j}_0 * eb0 + wh{j}_1 * eb1)",
             f"dah{j} = (fh{j}_0 * eb0 + fh{j}_1 * eb1) * (nh{j} - vh{j})",
         )
     for p in P:
         fe_sum = " + ".join(f"fi{p}_{j} * eh{j}" for j in J)
-        emit(
+        src.emit(
             4,
             f"dai{p} = ({fe_sum}) * (ni{p} - vi{p})",
             f"daL{p} = b{p} * eL{p} * (nL{p} - vL{p})",
@@ -414,41 +427,51 @@ def _kernel_source(H: int) -> str:  # noqa: C901  (writes one unrolled kernel pe
         )
     for j in J:
         for p in P:
-            emit(
+            src.emit(
                 4,
                 f"wh{j}_{p} -= eta * (nnh{j} * eL{p})",
                 f"fh{j}_{p} -= eta * (nvh{j} * eL{p})",
                 f"wi{p}_{j} -= eta * (x{p} * eh{j})",
                 f"fi{p}_{j} -= eta * (nvi{p} * eh{j})",
             )
-        emit(4, f"ah{j} = min(max(ah{j} - eta_mem * dah{j}, 0.0), 1.0)")
+        src.emit(4, f"ah{j} = min(max(ah{j} - eta_mem * dah{j}, 0.0), 1.0)")
     for p in P:
-        emit(
+        src.emit(
             4,
             f"ai{p} = min(max(ai{p} - eta_mem * dai{p}, 0.0), 1.0)",
             f"aL{p} = min(max(aL{p} - eta_mem * daL{p}, 0.0), 1.0)",
             f"b{p} = min(max(b{p} - eta_mem * db{p}, 0.0), 1.0)",
         )
-    emit(4, "updates += 1")
-    # Advance the state.
+    src.emit(4, "updates += 1")
+
+
+def _src_store(src: _Source, H: int) -> None:
+    """The state advanced each presentation, then the locals written back into the caller's arrays."""
+    P, J = range(2), range(H)
     for p in P:
-        emit(3, f"ni{p} = x{p}", f"vi{p} = nvi{p}", f"nL{p} = nnL{p}", f"vL{p} = nvL{p}")
+        src.emit(3, f"ni{p} = x{p}", f"vi{p} = nvi{p}", f"nL{p} = nnL{p}", f"vL{p} = nvL{p}")
     for j in J:
-        emit(3, f"nh{j} = nnh{j}", f"vh{j} = nvh{j}")
-    # Locals back into the caller's arrays.
+        src.emit(3, f"nh{j} = nnh{j}", f"vh{j} = nvh{j}")
     for p in P:
         for j in J:
-            emit(
+            src.emit(
                 1,
                 f"W_i[{p}, {j}] = wi{p}_{j}",
                 f"F_i[{p}, {j}] = fi{p}_{j}",
                 f"W_h[{j}, {p}] = wh{j}_{p}",
                 f"F_h[{j}, {p}] = fh{j}_{p}",
             )
-        emit(1, f"alpha_i[{p}] = ai{p}", f"alpha_L[{p}] = aL{p}", f"beta[{p}] = b{p}")
-    emit(1, *(f"alpha_h[{j}] = ah{j}" for j in J))
-    emit(1, "sse[0] += sse0", "sse[1] += sse1", "return updates")
-    return "\n".join(lines) + "\n"
+        src.emit(1, f"alpha_i[{p}] = ai{p}", f"alpha_L[{p}] = aL{p}", f"beta[{p}] = b{p}")
+    src.emit(1, *(f"alpha_h[{j}] = ah{j}" for j in J))
+    src.emit(1, "sse[0] += sse0", "sse[1] += sse1", "return updates")
+
+
+def _kernel_source(H: int) -> str:
+    """Python source of the learning-rule kernel unrolled for H hidden neurons."""
+    src = _Source()
+    for part in (_src_load, _src_forward, _src_update, _src_store):
+        part(src, H)
+    return "\n".join(src.lines) + "\n"
 
 
 _JIT: dict[int, Callable] = {}
