@@ -88,6 +88,8 @@ def check_weights_path(path: str | os.PathLike) -> Path:
         raise PredictorError(f"weights {path}: directory {directory} does not exist")
     if path.is_dir():
         raise PredictorError(f"weights {path}: is a directory, not a file name")
+    if path.suffix.lower() != ".npz":  # a weights file is a NumPy .npz archive, named as one
+        raise PredictorError(f"weights {path}: expected a file name ending in .npz")
     return directory
 
 

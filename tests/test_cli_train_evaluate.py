@@ -245,3 +245,31 @@ def test_sequence_mnn_by_behaviour_on_a_dataset(tmp_path, capsys):
     assert set(result["by_behaviour"]) == {"zigzag"}
     assert {"mnn", "cv", "ridge"} <= set(result["by_behaviour"]["zigzag"])
     assert len(result["by_behaviour"]["zigzag"]["mnn"]) == 5
+
+
+@pytest.mark.parametrize(
+    "out, message",
+    [
+        ("in.csv", "weights {d}/in.csv: expected a file name ending in .npz"),
+        ("w.txt", "weights {d}/w.txt: expected a file name ending in .npz"),
+    ],
+)
+def test_train_refuses_its_input_or_a_non_npz_name_before_any_work(tmp_path, capsys, out, message):
+    from conftest import ngsim_rows, write_lines
+
+    src = write_lines(tmp_path / "in.csv", ngsim_rows(range(4), 90))
+    before = src.read_bytes()
+    args = ["train", "--ngsim", str(src), "--out", str(tmp_path / out), "--model", "paper", "--epochs", "1"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == "roguesim train: error: " + message.format(d=tmp_path)
+    assert src.read_bytes() == before and not (tmp_path / "w.txt").exists()
+
+
+def test_train_refuses_an_npz_named_like_its_ngsim_input(tmp_path, capsys):
+    from conftest import ngsim_rows, write_lines
+
+    src = write_lines(tmp_path / "in.npz", ngsim_rows(range(4), 90))
+    assert main(["train", "--ngsim", str(src), "--out", str(src), "--model", "paper", "--epochs", "1"]) == 2
+    assert "is an input of this command" in capsys.readouterr().err
+    assert src.read_text().startswith("Vehicle_ID")

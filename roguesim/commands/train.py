@@ -195,9 +195,13 @@ def run(args: argparse.Namespace) -> int:
     """Load, split, train, save; print where the weights went."""
     from roguesim.predictor import save_weights
     from roguesim.predictor.protocol import train_with_split
+    from roguesim.outputs import check_output_file
     from roguesim.predictor.weights_io import check_weights_path
 
-    check_weights_path(args.out)  # before loading and training, not after
+    # Before loading and training, not after: a writable .npz name that is not the NGSIM input (in a
+    # dataset directory it is fine: no dataset file ends in .npz).
+    check_weights_path(args.out)
+    check_output_file(args.out, "--out", inputs=[args.ngsim] if args.ngsim else [])
     if args.model == "mnn":
         return run_seq(args)
 
