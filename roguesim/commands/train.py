@@ -193,9 +193,9 @@ def run_seq(args: argparse.Namespace) -> int:
 
 def run(args: argparse.Namespace) -> int:
     """Load, split, train, save; print where the weights went."""
+    from roguesim.outputs import check_output_file
     from roguesim.predictor import save_weights
     from roguesim.predictor.protocol import train_with_split
-    from roguesim.outputs import check_output_file
     from roguesim.predictor.weights_io import check_weights_path
 
     # Before loading and training, not after: a writable .npz name that is not the NGSIM input (in a
