@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -262,6 +262,20 @@ class Evaluation:
         return "\n".join(lines)
 
 
+def tracks_at_rate(tracks: Iterable[Track], dt: float) -> list[Track]:
+    """The tracks as a list; PredictorError when there are none or they are not all at the weights' dt."""
+    tracks = list(tracks)
+    if not tracks:
+        raise PredictorError("evaluate: no tracks to evaluate")
+    dts = sorted({round(t.dt, 9) for t in tracks})
+    if len(dts) != 1 or abs(dts[0] - dt) > 1e-9:
+        raise PredictorError(
+            f"evaluate: the weights were trained at dt {dt:g} s, the data have dt "
+            f"{', '.join(f'{d:g}' for d in dts)} s; train on data at the same rate"
+        )
+    return tracks
+
+
 def evaluate(
     params: MNNParams,
     tracks: Sequence[Track],
@@ -278,16 +292,7 @@ def evaluate(
     predictor.plugins) predict them; every metric for each. `progress(name)` is called as each
     predictor starts."""
     progress = progress or (lambda name: None)
-    tracks = list(tracks)
-    if not tracks:
-        raise PredictorError("evaluate: no tracks to evaluate")
-    dts = sorted({round(t.dt, 9) for t in tracks})
-    if len(dts) != 1 or abs(dts[0] - params.dt) > 1e-9:
-        raise PredictorError(
-            f"evaluate: the weights were trained at dt {params.dt:g} s, the "
-            f"data have dt {', '.join(f'{d:g}' for d in dts)} s; train on data "
-            f"at the same rate"
-        )
+    tracks = tracks_at_rate(tracks, params.dt)
     overlap = check_leakage(params, tracks, allow_overlap)
     windows = make_windows(tracks, history_s, horizon_s)
     steps = windows.future.shape[1]

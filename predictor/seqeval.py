@@ -16,7 +16,7 @@ from roguesim.predictor.baselines import BASELINES
 from roguesim.predictor.errors import PredictorError
 from roguesim.predictor.metrics import HORIZONS_S, distribution_score, horizon_steps, rmse_at, score
 from roguesim.predictor.plugins import TrajectoryPredictor, run_predictor
-from roguesim.predictor.protocol import Evaluation, check_leakage
+from roguesim.predictor.protocol import Evaluation, check_leakage, tracks_at_rate
 from roguesim.predictor.seqmnn import SeqMNN
 from roguesim.predictor.seqtrain import Recording, feature_windows, interpolate_knots, ridge_predict
 from roguesim.predictor.tracks import Track
@@ -63,15 +63,7 @@ def evaluate_seq(
 ) -> Evaluation:
     """Every metric of the sequence MNN, its references and the baselines on the tracks' windows."""
     progress = progress or (lambda name: None)
-    tracks = list(tracks)
-    if not tracks:
-        raise PredictorError("evaluate: no tracks to evaluate")
-    dts = sorted({round(t.dt, 9) for t in tracks})
-    if len(dts) != 1 or abs(dts[0] - model.dt) > 1e-9:
-        raise PredictorError(
-            f"evaluate: the weights were trained at dt {model.dt:g} s, the data have dt "
-            f"{', '.join(f'{d:g}' for d in dts)} s; train on data at the same rate"
-        )
+    tracks = tracks_at_rate(tracks, model.dt)
     overlap = check_leakage(model, tracks, allow_overlap)  # type: ignore[arg-type]
     progress("features")
     sw = feature_windows(recording, tracks, model.features)
