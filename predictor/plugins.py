@@ -28,8 +28,24 @@ class TrajectoryPredictor(Protocol):
 
 
 def run_predictor(name: str, predictor: TrajectoryPredictor, windows: Windows, steps: int) -> np.ndarray:
-    """The predictor's positions for `windows`, checked: shape (n, steps, 2) and finite."""
-    out = np.asarray(predictor.predict(windows, steps), dtype=np.float64)
+    """The predictor's positions for `windows`, checked: shape (n, steps, 2) and finite.
+
+    Whatever the plug-in does wrong (raises, calls sys.exit, returns something that is not an
+    array of numbers) ends here as one PredictorError naming the plug-in.
+    """
+    try:
+        raw = predictor.predict(windows, steps)
+    except (Exception, SystemExit) as exc:  # a plug-in's own failure, reported in one line
+        raise PredictorError(f"predictor {name!r}: predict() failed: {_describe(exc)}") from None
+    try:
+        if raw is None:
+            raise TypeError
+        out = np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise PredictorError(
+            f"predictor {name!r}: predict() returned {type(raw).__name__}, expected an array of numbers "
+            f"of shape {(len(windows), steps, 2)}"
+        ) from None
     if out.shape != (len(windows), steps, 2):
         raise PredictorError(
             f"predictor {name!r}: predict() returned shape {out.shape}, expected {(len(windows), steps, 2)}"
@@ -39,20 +55,55 @@ def run_predictor(name: str, predictor: TrajectoryPredictor, windows: Windows, s
     return out
 
 
+def _describe(exc: BaseException) -> str:
+    """An exception as one line: its type and first line of message."""
+    if isinstance(exc, SystemExit):
+        return f"it called sys.exit({exc.code!r})"
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
 def load_predictor(spec: str) -> tuple[str, TrajectoryPredictor]:
     """'module:attribute' -> (attribute name, predictor); a class is instantiated without arguments."""
     module_name, sep, attr = spec.partition(":")
     if not sep or not module_name or not attr:
         raise PredictorError(f"predictor {spec!r}: expected 'module:name', e.g. 'mypackage.models:Damped'")
+    if module_name.startswith("."):
+        raise PredictorError(
+            f"predictor {spec!r}: relative module names are not supported; give the full dotted name"
+        )
     try:
         module = importlib.import_module(module_name)
-    except ImportError as exc:
-        raise PredictorError(f"predictor {spec!r}: cannot import {module_name!r} ({exc})") from None
+    except (Exception, SystemExit) as exc:  # any failure while importing the plug-in
+        reason = _describe(exc)
+        raise PredictorError(f"predictor {spec!r}: cannot import {module_name!r} ({reason})") from None
     obj = getattr(module, attr, None)
     if obj is None:
         raise PredictorError(f"predictor {spec!r}: module {module_name!r} has no {attr!r}")
     if isinstance(obj, type):
-        obj = obj()
-    if not isinstance(obj, TrajectoryPredictor):
-        raise PredictorError(f"predictor {spec!r}: has no predict(windows, steps) method")
+        try:
+            obj = obj()
+        except (Exception, SystemExit) as exc:  # the class's own constructor failed
+            raise PredictorError(
+                f"predictor {spec!r}: {attr}() failed ({_describe(exc)}); a plug-in class must be "
+                f"constructible without arguments, or name an instance instead"
+            ) from None
+    if not callable(getattr(obj, "predict", None)):
+        raise PredictorError(f"predictor {spec!r}: has no callable predict(windows, steps) method")
     return attr, obj
+
+
+def load_predictors(specs: list[str]) -> dict[str, TrajectoryPredictor]:
+    """Every --predictor spec loaded; two plug-ins under one name are refused (one would hide the other)."""
+    out: dict[str, TrajectoryPredictor] = {}
+    first: dict[str, str] = {}
+    for spec in specs:
+        name, obj = load_predictor(spec)
+        if name in out:
+            raise PredictorError(
+                f"predictor {spec!r}: the name {name!r} is already taken by {first[name]!r}; "
+                f"each plug-in is reported under its attribute name, so give them different names"
+            )
+        out[name] = obj
+        first[name] = spec
+    return out

@@ -99,6 +99,9 @@ def run(args: argparse.Namespace) -> int:
         from roguesim.plots import check_plot_path
 
         check_plot_path(args.plot)
+    from roguesim.predictor.plugins import load_predictors
+
+    own = load_predictors(args.predictor)  # before any data is read: a broken plug-in fails at once
     params = load_model(args.weights)
     recording = None
     if isinstance(params, SeqMNN):
@@ -111,9 +114,6 @@ def run(args: argparse.Namespace) -> int:
             args, verbose=False, min_duration=min_duration_of(params, args.min_duration)
         )
     chosen, subset = select_evaluation_tracks(params, tracks, args.test_fraction, args.seed)  # type: ignore[arg-type]
-    from roguesim.predictor.plugins import load_predictor
-
-    own = dict(load_predictor(spec) for spec in args.predictor)
     bar = _progress_bar(not args.no_progress)
     try:
         if recording is not None:
