@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from highway_env.road.road import LaneIndex, Road
 from highway_env.vehicle.behavior import IDMVehicle
-from highway_env.vehicle.controller import ControlledVehicle
+from highway_env.vehicle.controller import ControlledVehicle, MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.config import VEHICLE_CLASSES
@@ -309,6 +309,9 @@ class ArrayRoad(Road):
         ego.lane = self.network.get_lane(ego.lane_index)
         if isinstance(ego, ControlledVehicle):
             ego.target_lane_index = (*SEGMENT, int(i[I.TARGET]))
+        if isinstance(ego, MDPVehicle):
+            ego.speed_index = ego.speed_to_index(ego.speed)
+            ego.target_speed = ego.speed
 
     def _cut_in_event(self, e: np.ndarray) -> None:
         """Record a cut-in (as CutInBehaviour does) and draw the rogue's next attempt."""

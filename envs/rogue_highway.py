@@ -11,6 +11,7 @@ import numpy as np
 from highway_env.envs.common.action import Action
 from highway_env.envs.common.observation import KinematicObservation
 from highway_env.envs.highway_env import HighwayEnv
+from highway_env.vehicle.controller import MDPVehicle
 from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim.envs.array_road import ArrayRoad
@@ -275,8 +276,10 @@ class RogueHighwayEnv(HighwayEnv):
     def _make_ego(self, lane_id: int, x: float) -> Vehicle:
         lane = self.road.network.get_lane(("0", "1", lane_id))
         if self.config["ego_autopilot"]:
-            # Driven by the kernels like any other car; this object only mirrors row 0.
-            ego = Vehicle(self.road, lane.position(x, 0), lane.heading_at(x), 25.0)
+            # Driven by the kernels like any other car; this object only mirrors row 0. An MDPVehicle
+            # because highway-env's TimeToCollision observation reads the ego's speed grid.
+            speeds = self.config["action"].get("target_speeds")
+            ego = MDPVehicle(self.road, lane.position(x, 0), lane.heading_at(x), 25.0, target_speeds=speeds)
             _apply_class(ego, VEHICLE_CLASSES["car"])
         else:
             ego = self.action_type.vehicle_class(self.road, lane.position(x, 0), lane.heading_at(x), 25.0)

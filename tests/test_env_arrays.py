@@ -90,13 +90,18 @@ def test_fast_kinematics_equals_highway_env_kinematics_on_views():
         {"type": "Kinematics", "features": ["presence", "x", "y", "vx", "vy", "lat_off"]},
     ],
 )
-def test_other_highway_env_observation_types(observation):
-    env = make(observation=observation)
+@pytest.mark.parametrize("autopilot", [False, True])
+def test_other_highway_env_observation_types(observation, autopilot):
+    env = make(observation=observation, ego_autopilot=autopilot)
     obs, _ = env.reset(seed=0)
     for _ in range(5):
         obs, *_ = env.step(1)
     assert env.observation_space.contains(obs)
     assert np.any(obs != 0)
+    if autopilot and observation["type"] == "TimeToCollision":
+        # The autopilot ego's speed index follows its speed (highway-env reads it for the grid).
+        ego = env.vehicle
+        assert ego.speed_index == ego.speed_to_index(ego.speed)
 
 
 @pytest.mark.parametrize(
