@@ -1,9 +1,12 @@
-"""Export a generated dataset to the NGSIM trajectory CSV layout (US-101 / I-80 column set).
+"""Export a generated dataset to the NGSIM trajectory CSV layout (the data portal's 25 columns).
 
 NGSIM conventions kept: feet, feet per second, milliseconds, 10 Hz (every second 20 Hz frame),
 Local_Y along the road and Local_X across it, both of the vehicle's front centre, Local_X measured
 from the left edge of the road, Lane_ID 1 for the leftmost lane, v_Class 1 motorcycle / 2 car /
 3 truck, Preceding/Following 0 when there is none, Time_Headway 9999.99 for a stopped vehicle.
+The portal's zone, intersection and section columns (O_Zone, D_Zone, Int_ID, Section_ID) and
+Direction are 0 (not recorded: one straight freeway section), Movement is 1 (through) and Location
+is "roguesim".
 
 Episodes share one file: episode e's frames are numbered in their own block,
 Frame_ID = e * FRAME_BLOCK + k + 1 (k = the exported frame within the episode), so consecutive
@@ -27,7 +30,7 @@ from roguesim.errors import RoguesimError
 from roguesim.outputs import check_output_file
 from roguesim.predictor.atomic_files import atomic_path
 from roguesim.predictor.ngsim import FEET, NGSIM_DT
-from roguesim.predictor.ngsim import TXT_COLUMNS as NGSIM_COLUMNS
+from roguesim.predictor.ngsim import PORTAL_COLUMNS as NGSIM_COLUMNS
 
 # The NGSIM layout (columns, feet, 10 Hz) is the loader's: one definition, read and written.
 FEET_PER_METRE = 1.0 / FEET
@@ -38,6 +41,9 @@ VEHICLE_BLOCK = 100_000
 DEFAULT_LEFT_EDGE_Y = -2.0
 _CLASS_CODES = {"motorcycle": 1, "car": 2, "truck": 3}
 _STOPPED_TIME_HEADWAY = 9999.99
+LOCATION = "roguesim"
+_NOT_RECORDED = ("O_Zone", "D_Zone", "Int_ID", "Section_ID", "Direction")
+_MOVEMENT_THROUGH = 1
 
 
 @dataclass(frozen=True)
@@ -119,6 +125,7 @@ def episode_ngsim_table(table: pa.Table, info: EpisodeInfo, rogue_only: bool = F
         ids = ids[rows].astype(np.int64)
         return np.where(ids >= 0, ngsim_vehicle_ids(info.index, ids), 0)
 
+    zeros = np.zeros(len(rows), dtype=np.int64)
     result = pa.table(
         {
             "Vehicle_ID": pa.array(ngsim_vid, pa.int64()),
@@ -129,20 +136,23 @@ def episode_ngsim_table(table: pa.Table, info: EpisodeInfo, rogue_only: bool = F
             "Local_Y": pa.array(local_y, pa.float64()),
             "Global_X": pa.array(local_x, pa.float64()),
             "Global_Y": pa.array(local_y, pa.float64()),
-            "v_Length": pa.array(col["length"][rows] * FEET_PER_METRE, pa.float64()),
+            "v_length": pa.array(col["length"][rows] * FEET_PER_METRE, pa.float64()),
             "v_Width": pa.array(col["width"][rows] * FEET_PER_METRE, pa.float64()),
             "v_Class": pa.array(np.array([codes[c] for c in classes], dtype=np.int64), pa.int64()),
             "v_Vel": pa.array(vel, pa.float64()),
             "v_Acc": pa.array(col["acceleration"][rows] * FEET_PER_METRE, pa.float64()),
             "Lane_ID": pa.array(col["lane"][rows].astype(np.int64) + 1, pa.int64()),
+            **{name: pa.array(zeros, pa.int64()) for name in _NOT_RECORDED},
+            "Movement": pa.array(zeros + _MOVEMENT_THROUGH, pa.int64()),
             "Preceding": pa.array(other(col["leader_id"]), pa.int64()),
             "Following": pa.array(other(col["follower_id"]), pa.int64()),
             "Space_Headway": pa.array(space_k, pa.float64()),
             "Time_Headway": pa.array(time_headway, pa.float64()),
+            "Location": pa.array([LOCATION] * len(rows), pa.string()),
         }
     )
-    # NGSIM files list each vehicle's rows together, in frame order.
-    return result.take(pa.array(np.lexsort((frame_id, ngsim_vid))))
+    # NGSIM files list each vehicle's rows together, in frame order, in the portal's column order.
+    return result.select(list(NGSIM_COLUMNS)).take(pa.array(np.lexsort((frame_id, ngsim_vid))))
 
 
 def _check_id_blocks(info: EpisodeInfo, vid: np.ndarray, frame: np.ndarray, stride: int) -> None:

@@ -46,7 +46,7 @@ def test_layout_and_units(exported):
     )  # 10 Hz frame 2 = 20 Hz frame 4, +1; Vehicle_ID = episode * block + vehicle_id + 1
     assert int(row["Global_Time"]) == (FRAME_BLOCK + 3) * 100  # ms
     assert float(row["v_Vel"]) == pytest.approx(first.speed * FEET_PER_METRE, rel=1e-12)
-    assert float(row["v_Length"]) == pytest.approx(first.length / 0.3048, rel=1e-12)
+    assert float(row["v_length"]) == pytest.approx(first.length / 0.3048, rel=1e-12)
     front_x = first.x + first.length / 2 * np.cos(first.heading)
     assert float(row["Local_Y"]) == pytest.approx(front_x / 0.3048, rel=1e-12)
     assert int(row["Lane_ID"]) == first.lane + 1
@@ -59,6 +59,46 @@ def test_layout_and_units(exported):
             assert float(r["Time_Headway"]) == pytest.approx(float(r["Space_Headway"]) / float(r["v_Vel"]))
         if not int(r["Preceding"]):
             assert float(r["Space_Headway"]) == 0.0
+
+
+PORTAL_HEADER = (
+    "Vehicle_ID,Frame_ID,Total_Frames,Global_Time,Local_X,Local_Y,Global_X,Global_Y,v_length,v_Width,"
+    "v_Class,v_Vel,v_Acc,Lane_ID,O_Zone,D_Zone,Int_ID,Section_ID,Direction,Movement,Preceding,"
+    "Following,Space_Headway,Time_Headway,Location"
+)
+
+
+def test_the_header_is_the_portal_s_25_columns_as_spelled_there(exported):
+    _, out = exported
+    with open(out) as fh:
+        header = fh.readline().rstrip("\n")
+    assert header == PORTAL_HEADER and len(header.split(",")) == 25
+    rows = _rows(out)
+    assert {r["Location"] for r in rows} == {"roguesim"}
+    assert {r["Movement"] for r in rows} == {"1"}
+    assert all(r[c] == "0" for r in rows for c in ("O_Zone", "D_Zone", "Int_ID", "Section_ID", "Direction"))
+
+
+def test_a_pandas_loader_written_for_the_portal_reads_the_export_bit_for_bit(exported):
+    import pandas as pd
+
+    from roguesim.ngsim_export import episode_ngsim_table
+
+    data, out = exported
+    # As a user's loader for the portal's files would read it: by the portal's names and dtypes.
+    frame = pd.read_csv(
+        out, usecols=["Vehicle_ID", "Frame_ID", "Local_X", "Local_Y", "v_length", "v_Vel", "Location"]
+    )
+    assert frame.dtypes["Vehicle_ID"] == np.int64 and frame.dtypes["Local_Y"] == np.float64
+    written = pd.concat(
+        [
+            episode_ngsim_table(dataset.read_episode(info), info).to_pandas()
+            for info in dataset.list_episodes(data)
+        ]
+    )
+    for name in ("Vehicle_ID", "Frame_ID", "Local_X", "Local_Y", "v_length", "v_Vel"):
+        # Every float survives the CSV text exactly (shortest round-trip digits).
+        assert np.array_equal(frame[name].to_numpy(), written[name].to_numpy()), name
 
 
 def test_episodes_sit_in_separate_frame_blocks(exported):
