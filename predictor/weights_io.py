@@ -59,20 +59,30 @@ def packaged_weights() -> list[str]:
     return sorted(p.stem for p in WEIGHTS_DIR.glob("*.npz"))
 
 
+def packaged_names() -> str:
+    """The packaged weights' short names as one comma-separated line (for help texts and errors)."""
+    return ", ".join(packaged_weights()) or "none"
+
+
 def resolve_weights(path_or_name: str | os.PathLike | None) -> Path:
     """The file a path or packaged short name refers to (None -> the default "synthetic")."""
     if path_or_name is None:
         path_or_name = DEFAULT_WEIGHTS
     text = os.fspath(path_or_name)
-    looks_like_path = os.sep in text or "/" in text or text.endswith(".npz") or Path(text).exists()
+    # A bare name is a packaged name first: a folder (or extension-less file) of that name in the
+    # working directory must not hide the packaged weights.
+    bare = os.sep not in text and "/" not in text and not text.endswith(".npz")
+    looks_like_path = not bare or (text not in packaged_weights() and Path(text).is_file())
     if looks_like_path:
         path = Path(text)
+        if path.is_dir():
+            raise PredictorError(f"weights file {text} is a directory, not a .npz weights file")
         if not path.is_file():
             raise PredictorError(f"weights file {text} does not exist")
         return path
     path = WEIGHTS_DIR / f"{text}.npz"
     if not path.is_file():
-        available = ", ".join(packaged_weights()) or "none"
+        available = packaged_names()
         raise PredictorError(
             f"no packaged weights named {text!r} (predictor/weights/{text}.npz is absent; "
             f"available: {available}); pass a path to a .npz file"

@@ -16,6 +16,19 @@ def test_help_lists_commands():
     assert "roguesim" in out.stdout
 
 
+@pytest.mark.parametrize("command", ["evaluate", "render"])
+def test_help_names_every_packaged_weights_file(command):
+    from roguesim.predictor.weights_io import packaged_weights
+
+    cmd = [sys.executable, "-m", "roguesim", command, "--help"]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    text = " ".join(out.stdout.split())  # argparse wraps lines
+    names = packaged_weights()
+    assert len(names) >= 4
+    for name in names:
+        assert f" {name}," in text or f"({name}," in text or f" {name};" in text or f" {name})" in text, name
+
+
 def test_no_command_exits_2():
     out = subprocess.run([sys.executable, "-m", "roguesim"], capture_output=True, text=True)
     assert out.returncode == 2

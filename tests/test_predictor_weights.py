@@ -4,6 +4,7 @@ import io
 import json
 import os
 import zipfile
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -128,6 +129,19 @@ def test_load_refuses_missing_and_unreadable_files(tmp_path):
     junk.write_text("not a zip")
     with pytest.raises(PredictorError, match="not a readable .npz file"):
         load_weights(junk)
+
+
+def test_a_folder_named_like_packaged_weights_does_not_hide_them(tmp_path, monkeypatch):
+    from roguesim.predictor.weights_io import WEIGHTS_DIR, resolve_weights
+
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "synthetic").mkdir()  # e.g. a dataset directory called synthetic/
+    assert resolve_weights("synthetic") == WEIGHTS_DIR / "synthetic.npz"
+    assert load_weights("synthetic").hidden_size >= 1
+    with pytest.raises(PredictorError, match="weights file synthetic/ is a directory"):
+        resolve_weights("synthetic/")
+    (tmp_path / "mine").write_bytes((WEIGHTS_DIR / "synthetic.npz").read_bytes())
+    assert resolve_weights("mine") == Path("mine")  # an existing file without .npz is still a path
 
 
 def test_save_refuses_non_json_provenance_and_missing_directory(tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from roguesim.evaluation_json import evaluation_json, min_duration_of
+from roguesim.predictor.weights_io import packaged_names
 from roguesim.track_sources import add_track_source_arguments, load_training_tracks
 
 # Library names in error messages -> this command's flags (roguesim.cli swaps them in).
@@ -23,8 +24,7 @@ def add_parser(subparsers) -> None:
         "--weights",
         default="synthetic",
         metavar="W",
-        help="weights file, or a packaged name (synthetic, ngsim, synthetic-seq, ngsim-seq, ...); "
-        "default synthetic",
+        help=f"weights file, or a packaged name ({packaged_names()}); default synthetic",
     )
     add_track_source_arguments(p)
     p.add_argument(

@@ -7,6 +7,7 @@ import sys
 
 from roguesim import progress
 from roguesim.errors import RoguesimError
+from roguesim.predictor.weights_io import packaged_names
 from roguesim.render_settings import parse_size
 
 # Library argument names -> this command's flags, for error messages.
@@ -80,7 +81,7 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--weights",
         metavar="W",
-        help="MNN weights: a .npz path or a packaged name (default: packaged default)",
+        help=f"MNN weights: a .npz path or a packaged name ({packaged_names()}; default: packaged default)",
     )
     p.add_argument(
         "--size",
