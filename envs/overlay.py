@@ -228,12 +228,13 @@ def live_lookaheads(env: Any) -> list[tuple[int, np.ndarray]]:
 
 
 def quiet_headless_sdl() -> None:
-    """With no display at all, SDL's dummy video driver: an off-screen frame needs none, and SDL
-    otherwise probes for one and prints an XDG_RUNTIME_DIR error line."""
+    """With no display at all, SDL's offscreen video driver: an off-screen frame needs no display,
+    and SDL otherwise probes for one and prints an XDG_RUNTIME_DIR error line. Not "dummy": under
+    it highway-env disables its viewers, and pixel observations (GrayscaleObservation) come out black."""
     import os
 
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+        os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
 
 
 def render_rgb_array(env: Any) -> np.ndarray:

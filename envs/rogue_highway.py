@@ -32,7 +32,7 @@ from roguesim.envs.drivers import HEAVY_MAX_SPEED, driver_row, is_heavy
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.fast_observation import FastKinematicObservation
 from roguesim.envs.lanes import fast_straight_road_network
-from roguesim.envs.overlay import render_rgb_array
+from roguesim.envs.overlay import quiet_headless_sdl, render_rgb_array
 from roguesim.envs.placement import (
     LIGHT_ONLY,
     START_HEADWAY,
@@ -157,6 +157,8 @@ class RogueHighwayEnv(HighwayEnv):
 
     def define_spaces(self) -> None:
         """AbstractEnv.define_spaces; the fast scenario observes Kinematics without pandas."""
+        if "Grayscale" in str(self.config["observation"].get("type", "")):
+            quiet_headless_sdl()  # its off-screen viewer opens at once: no SDL probe for a display
         try:
             super().define_spaces()
         except (ValueError, TypeError) as exc:

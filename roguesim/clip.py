@@ -21,6 +21,7 @@ from roguesim.drawing import DEFAULT_SIZE, DEFAULT_ZOOM, ROGUE_COLOR, FrameRende
 from roguesim.errors import RoguesimError
 from roguesim.frames import (
     LOOKAHEAD_SECONDS,
+    NEAREST_ROGUE,
     Camera,
     FrameState,
     TrackStore,
@@ -86,15 +87,21 @@ class FollowView:
 
 
 def parse_follow(value: str | int, where: str = "render_video.follow") -> int:
-    """Vehicle id the camera follows: 'ego' -> 0, 'rogue:ID' -> ID (an int is taken as it is)."""
+    """Vehicle id the camera follows: 'ego' -> 0, 'rogue:ID' -> ID, 'rogue' -> NEAREST_ROGUE (the
+    rogue nearest ahead of the ego at the start, resolved by check_follow); an int is taken as it is."""
     if isinstance(value, int) and not isinstance(value, bool) and value >= 0:
         return value
     text = str(value).strip()
     if text == "ego":
         return 0
+    if text == "rogue":
+        return NEAREST_ROGUE
     if text.startswith("rogue:") and text[6:].isdigit() and 0 < int(text[6:]) < 2**31:
         return int(text[6:])
-    raise RoguesimError(f"{where} = {text!r}: expected 'ego' or 'rogue:ID' with a positive vehicle id")
+    raise RoguesimError(
+        f"{where} = {text!r}: expected 'ego', 'rogue' (the nearest ahead) or 'rogue:ID' "
+        f"with a positive vehicle id"
+    )
 
 
 def render_env_config(seconds: float, weights: str | os.PathLike[str] | None) -> dict:
@@ -351,7 +358,7 @@ def render_video(
         fps = float(base.config["policy_frequency"])
         n = max(int(round(seconds * fps)), 1)
         skip = int(round(start * fps))
-        check_follow(frame_from_env(base), follow_id, "render_video.follow")
+        follow_id = check_follow(frame_from_env(base), follow_id, "render_video.follow")
         renderer = FrameRenderer(base.road, settings, rogue_color=rogue_color(base))
         lag = 0 if live else int(round(LOOKAHEAD_SECONDS * fps))
         frames = env_frames(env, skip + n + lag)

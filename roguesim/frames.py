@@ -278,13 +278,26 @@ class Camera:
         return pos if pos is not None else frame.positions.mean(axis=0)
 
 
-def check_follow(frame: FrameState, follow: int, where: str = "follow") -> None:
-    """The followed vehicle must be the ego (0) or a rogue vehicle on the road in `frame`."""
+NEAREST_ROGUE = -1  # `follow` value: the rogue nearest ahead of the ego in the first frame
+
+
+def check_follow(frame: FrameState, follow: int, where: str = "follow") -> int:
+    """The id to follow: the ego (0) or a rogue vehicle on the road in `frame` (NEAREST_ROGUE: the
+    one nearest ahead of the ego, else the nearest behind); RoguesimError if there is none."""
     if follow == 0:
-        return
-    rogue_ids = frame.ids[frame.kinds == KIND_ROGUE]
+        return 0
+    is_rogue = frame.kinds == KIND_ROGUE
+    rogue_ids = frame.ids[is_rogue]
+    if follow == NEAREST_ROGUE:
+        ego = frame.position_of(0)
+        if not len(rogue_ids) or ego is None:
+            raise RoguesimError(f"{where} = rogue: no rogue vehicle on the road at the start")
+        dx = frame.positions[is_rogue, 0] - ego[0]
+        order = np.where(dx >= 0, dx, np.inf) if np.any(dx >= 0) else -dx
+        return int(rogue_ids[int(np.argmin(order))])
     if follow not in rogue_ids:
         some = ", ".join(str(i) for i in sorted(rogue_ids.tolist())[:12])
         raise RoguesimError(
             f"{where} = rogue:{follow}: no such rogue vehicle at the start; rogue ids: {some}, ..."
         )
+    return follow

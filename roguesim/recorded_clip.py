@@ -78,7 +78,7 @@ def render_recorded(
     predictor = OnlinePredictor(load_prediction_weights(weights), dt, horizon=LOOKAHEAD_SECONDS)
     source = recorded_frames(table, dt, predictor)
     first = next(source)
-    check_follow(first, follow_id, "render_recorded.follow")
+    follow_id = check_follow(first, follow_id, "render_recorded.follow")
     x_max = float(table.column("x").to_numpy().max())
     road = recorded_road(info.metadata, max(x_max + 1000.0, 10000.0))
     renderer = FrameRenderer(road, settings, rogue_color=_recorded_rogue_color(info.metadata))

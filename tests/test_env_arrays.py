@@ -348,3 +348,28 @@ def test_the_examples_in_docs_engine_md_run():
     assert len(blocks) == 2
     for block in blocks:
         exec(compile(block, "docs/engine.md", "exec"), {})  # each ends in its own assertion
+
+
+def test_grayscale_observation_is_drawn_headless_without_an_sdl_error_line():
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import gymnasium as gym, roguesim.envs\n"
+        "obs = {'type': 'GrayscaleObservation', 'observation_shape': (128, 64), 'stack_size': 2,\n"
+        "       'weights': [0.2989, 0.5870, 0.1140]}\n"
+        "env = gym.make('rogue-highway-v0', config={'observation': obs})\n"
+        "o, _ = env.reset(seed=1)\n"
+        "print(o.shape, int(o.max()))\n"
+    )
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if not k.startswith("SDL_") and k not in ("DISPLAY", "XDG_RUNTIME_DIR")
+    }
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["(2,", "128,", "64)", out.stdout.split()[-1]]
+    assert int(out.stdout.split()[-1]) > 0  # drawn, not black (as under SDL's dummy driver)
+    assert "XDG_RUNTIME_DIR" not in out.stderr and "error" not in out.stderr.lower()

@@ -139,6 +139,22 @@ def test_camera_follows_a_rogue_vehicle(tmp_path):
         assert (np.abs(column - color).sum(-1) < 60).sum() > 5
 
 
+def test_follow_rogue_picks_the_rogue_nearest_ahead_of_the_ego():
+    from roguesim.clip import parse_follow
+    from roguesim.frames import NEAREST_ROGUE, check_follow
+
+    env = clip_env(SEED, 1.0, WEIGHTS)
+    start = frame_from_env(env)
+    env.close()
+    assert parse_follow("rogue") == NEAREST_ROGUE
+    chosen = check_follow(start, NEAREST_ROGUE)
+    rogues = start.kinds == KIND_ROGUE
+    dx = start.positions[rogues, 0] - start.position_of(0)[0]
+    assert chosen in start.ids[rogues]
+    assert start.position_of(chosen)[0] - start.position_of(0)[0] == dx[dx >= 0].min()
+    assert check_follow(start, chosen) == chosen and check_follow(start, 0) == 0
+
+
 @pytest.mark.slow
 def test_default_view_keeps_the_followed_rogue_and_its_whole_look_ahead_in_the_frame(tmp_path):
     env = clip_env(SEED, 5.0, WEIGHTS)

@@ -74,9 +74,10 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--follow",
         default="ego",
-        metavar="ego|rogue:ID",
+        metavar="ego|rogue|rogue:ID",
         help="vehicle the camera follows, 20 m from the frame's left edge, looking ahead (default ego); "
-        "a rogue vehicle's id is shown above it; a warning says when its look-ahead did not fit",
+        "'rogue' is the rogue nearest ahead of the ego at the start; a rogue vehicle's id is shown "
+        "above it; a warning says when its look-ahead did not fit",
     )
     p.add_argument(
         "--weights",
