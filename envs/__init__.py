@@ -11,6 +11,7 @@ from roguesim.envs.errors import ConfigError
 from roguesim.envs.online import OnlinePredictor
 from roguesim.envs.predictions import Predictions
 from roguesim.envs.rogue_highway import RogueHighwayEnv
+from roguesim.envs.scenario_file import load_config
 from roguesim.envs.snapshot import TrafficSnapshot, traffic_snapshot
 from roguesim.envs.vehicle_view import VehicleGone, VehicleView
 from roguesim.envs.wrappers import PREDICTIONS_ENV_ID, RoguePredictionObservation, to_ego_frame
@@ -42,6 +43,7 @@ __all__ = [
     "VehicleClass",
     "VehicleGone",
     "VehicleView",
+    "load_config",
     "to_ego_frame",
     "traffic_snapshot",
 ]

@@ -119,6 +119,8 @@ def scenario_defaults() -> dict:
         # Conflict warnings from the look-aheads (envs.conflict_warnings) in info["conflicts"]:
         # predicted bodies within this bumper-to-bumper gap [m]; None: no warnings.
         "conflict_margin": 1.0,
+        # Scripted events (envs.scripted_events): [{"t": 12.0, "vehicle": 7, "action": "cut_in"}, ...].
+        "events": [],
     }
 
 

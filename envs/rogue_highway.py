@@ -48,6 +48,7 @@ from roguesim.envs.placement import (
 )
 from roguesim.envs.prediction_settings import default_prediction_config
 from roguesim.envs.predictor_setup import ONLINE_PREDICTORS, LivePredictor, configured_predictor
+from roguesim.envs.scripted_events import EventScript, parse_events
 from roguesim.envs.traffic_arrays import F, I, RoadGeometry
 from roguesim.envs.traffic_kernels import settle_entry_speed, settle_start_speeds
 
@@ -55,6 +56,28 @@ from roguesim.envs.traffic_kernels import settle_entry_speed, settle_start_speed
 _DROPPED_KEYS = ("vehicles_count", "ego_spacing", "vehicles_density", "other_vehicles_type")
 # Nested dicts an override replaces as a whole rather than merging key by key.
 _REPLACED = frozenset({"rogue.behaviours"})
+
+
+def merged_config(current: Mapping, config: Mapping | None) -> dict:
+    """`config` merged over `current` as `configure` merges it (nested "rogue" key by key), validated;
+    ConfigError naming the key when refused (`current` is never changed)."""
+    merged = copy.deepcopy(dict(current))
+    if config:
+        check_keys(config, current)
+        overrides = plain(dict(config))
+        if isinstance(overrides.get("rogue"), Mapping):
+            overrides["rogue"] = merge_nested(current["rogue"], overrides["rogue"], "rogue", _REPLACED)
+        if isinstance(overrides.get("vehicle_mix"), Mapping):
+            overrides["vehicle_mix"] = dict(overrides["vehicle_mix"])
+        merged.update(overrides)
+    check_config(merged)
+    return merged
+
+
+def check_config(config: Mapping) -> None:
+    """ConfigError naming the key unless `config` (a whole config) is valid."""
+    validate(config)
+    parse_events(config["events"])
 
 
 def _apply_class(vehicle: Vehicle, vclass: VehicleClass) -> None:
@@ -94,6 +117,7 @@ class RogueHighwayEnv(HighwayEnv):
         self._step_collisions: list[dict] = []
         self._crash_times: dict[int, float] = {}  # vehicle_id -> time of its crash, vehicles on the road
         self._next_vehicle_id = 1
+        self._events = EventScript(())
         super().__init__(config, render_mode)
 
     @classmethod
@@ -108,21 +132,9 @@ class RogueHighwayEnv(HighwayEnv):
     def configure(self, config: dict | None) -> None:
         """Merge `config` over the current config (nested "rogue" key by key) and validate the result;
         a refused config (ConfigError) leaves the current one as it was."""
-        previous = copy.deepcopy(self.config)
-        try:
-            if config:
-                check_keys(config, self.config)
-                config = plain(dict(config))
-                if isinstance(config.get("rogue"), Mapping):
-                    config["rogue"] = merge_nested(self.config["rogue"], config["rogue"], "rogue", _REPLACED)
-                if isinstance(config.get("vehicle_mix"), Mapping):
-                    config["vehicle_mix"] = dict(config["vehicle_mix"])
-            super().configure(config)
-            validate(self.config)
-        except ConfigError:
-            self.config.clear()  # in place: whoever holds env.config sees the restored one
-            self.config.update(previous)
-            raise
+        merged = merged_config(self.config, config)
+        self.config.clear()  # in place: whoever holds env.config sees the new one
+        self.config.update(merged)
 
     # ----- scene ---------------------------------------------------------------------------------
 
@@ -350,6 +362,8 @@ class RogueHighwayEnv(HighwayEnv):
                 and self.steps % frames == 0
             ):
                 self.action_type.act(action)
+            traffic = self.road.traffic
+            self._events.apply(traffic.f, traffic.i, self.steps * self.sim_dt, self.sim_dt)
             # Recycling first: a vehicle entering the road is in this tick's collision check.
             self._recycle()
             self.road.act()
@@ -441,7 +455,8 @@ class RogueHighwayEnv(HighwayEnv):
             options = {k: v for k, v in options.items() if k != "config"}
         else:
             check_keys(self.config, self.default_config())
-            validate(self.config)
+            check_config(self.config)
+        self._events = EventScript(parse_events(self.config["events"]))
         obs, info = super().reset(seed=seed, options=options)
         # Built from config["prediction"] (a hand-set predictor is kept); sees the first positions.
         self.online_predictor = configured_predictor(self)
@@ -504,6 +519,8 @@ class RogueHighwayEnv(HighwayEnv):
         info["crashes"] = len(self.collisions)
         info["rogue_crashes"] = sum(1 for r in self.collisions if r["is_rogue"])
         info["cut_ins"] = list(self.road.rogue_events) if self.road is not None else []
+        if self.config["events"]:
+            info["scripted_events"], self._events.reported = self._events.reported, []
         return info
 
     def render(self) -> np.ndarray | None:

@@ -11,7 +11,7 @@ import math
 import os
 import time
 from collections import deque
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -104,27 +104,39 @@ def parse_follow(value: str | int, where: str = "render_video.follow") -> int:
     )
 
 
-def render_env_config(seconds: float, weights: str | os.PathLike[str] | None) -> dict:
+def render_env_config(
+    seconds: float, weights: str | os.PathLike[str] | None, scenario: Mapping[str, Any] | None = None
+) -> dict:
     """rogue-highway-v0 config for a clip: ego on autopilot, runs through crashes, predictions on.
 
-    `weights` None means the packaged default MNN weights (envs.online's default).
+    `weights` None means the packaged default MNN weights (envs.online's default), or the scenario's.
+    `scenario` (e.g. `roguesim.envs.load_config(FILE)`) supplies every other key.
     """
-    prediction: dict = {"enabled": True, "horizon": LOOKAHEAD_SECONDS, "accuracy": True}
+    config = dict(scenario or {})
+    given = config.get("prediction")
+    prediction: dict = dict(given) if isinstance(given, Mapping) else {}
+    prediction.update(enabled=True, horizon=LOOKAHEAD_SECONDS, accuracy=True)
     if weights is not None:
         prediction["weights"] = os.fspath(weights)
-    return {
-        "ego_autopilot": True,
-        "terminate_on_ego_crash": False,
-        "duration": float(seconds) + LOOKAHEAD_SECONDS + 1.0,
-        "prediction": prediction,
-    }
+    config.update(
+        ego_autopilot=True,
+        terminate_on_ego_crash=False,
+        duration=float(seconds) + LOOKAHEAD_SECONDS + 1.0,
+        prediction=prediction,
+    )
+    return config
 
 
-def clip_env(seed: int, seconds: float, weights: str | os.PathLike[str] | None = None) -> Any:
+def clip_env(
+    seed: int,
+    seconds: float,
+    weights: str | os.PathLike[str] | None = None,
+    scenario: Mapping[str, Any] | None = None,
+) -> Any:
     """A reset rogue-highway-v0 env for a clip of `seconds`, with the online predictor enabled."""
     from roguesim.episode import make_env
 
-    return make_env(render_env_config(seconds, weights), seed=seed)
+    return make_env(render_env_config(seconds, weights, scenario), seed=seed)
 
 
 def rogue_color(env: Any) -> tuple[int, int, int]:
@@ -334,8 +346,12 @@ def render_video(
     progress: bool = False,
     start: float = 0.0,
     still: str | os.PathLike[str] | None = None,
+    scenario: Mapping[str, Any] | None = None,
 ) -> RenderResult:
     """Simulate `seconds` of rogue traffic and write a video with MNN look-aheads and actual tracks.
+
+    `scenario`: a scenario's config (`roguesim.envs.load_config(FILE)`: road, traffic, scripted
+    events), under the clip's own keys (autopilot ego, duration, predictions).
 
     The clip begins `start` simulated seconds into the episode (e.g. 3 s, once the predictor has
     the history it needs for a look-ahead). `still`: also save the clip's middle frame, lossless, as
@@ -352,7 +368,7 @@ def render_video(
     outputs = clip_outputs(out, gif, still, "render_video")
     follow_id = parse_follow(follow)
     settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
-    env = clip_env(seed, start + seconds, weights)
+    env = clip_env(seed, start + seconds, weights, scenario)
     try:
         base = env.unwrapped
         fps = float(base.config["policy_frequency"])

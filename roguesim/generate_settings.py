@@ -143,6 +143,34 @@ class GenerateSettings:
         return json_plain(d)
 
 
+# Scenario-file keys the generator's own settings carry (file key -> GenerateSettings field).
+SCENARIO_SETTINGS = {
+    "duration": "duration",
+    "rogue_vehicles_count": "rogues",
+    "normal_vehicles_count": "normals",
+    "simulation_frequency": "frequency",
+    "policy_frequency": "frequency",
+}
+# Keys a dataset run fixes itself (the ego on autopilot, no crash ends it, no live predictions).
+GENERATOR_FIXED = ("ego_autopilot", "terminate_on_ego_crash", "prediction")
+
+
+def scenario_options(path: str, scenario: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """A scenario file's config split into (GenerateSettings fields, further env_config keys)."""
+    fixed = [k for k in GENERATOR_FIXED if k in scenario]
+    if fixed:
+        raise RoguesimError(f"scenario file {path}: {fixed[0]!r} is set by the generator itself; remove it")
+    rates = {scenario[k] for k in ("simulation_frequency", "policy_frequency") if k in scenario}
+    if len(rates) > 1:
+        raise RoguesimError(
+            f"scenario file {path}: simulation_frequency and policy_frequency differ; a dataset samples "
+            f"every simulation step, so they must be equal"
+        )
+    settings = {name: scenario[key] for key, name in SCENARIO_SETTINGS.items() if key in scenario}
+    rest = {k: v for k, v in scenario.items() if k not in SCENARIO_SETTINGS}
+    return settings, rest
+
+
 def settings_from_options(
     episodes: int | None = None,
     duration: float | None = None,
@@ -152,8 +180,10 @@ def settings_from_options(
     fmt: str | None = None,
     preset: str | None = None,
     frequency: int | None = None,
+    scenario: str | None = None,
 ) -> GenerateSettings:
-    """Settings from command-line style options: a preset fills what is not given explicitly."""
+    """Settings from command-line style options: a preset, then a scenario file (TOML/JSON, see
+    roguesim.envs.scenario_file), fill what is not given explicitly."""
     values: dict[str, Any] = {}
     if preset is not None:
         if preset not in PRESETS:
@@ -161,6 +191,11 @@ def settings_from_options(
                 f"settings_from_options.preset = {preset!r}: unknown; choose one of {', '.join(PRESETS)}"
             )
         values.update(PRESETS[preset])
+    if scenario is not None:
+        from roguesim.envs.scenario_file import load_config
+
+        from_file, values["env_config"] = scenario_options(scenario, load_config(scenario))
+        values.update(from_file)
     given = {
         "episodes": episodes,
         "duration": duration,

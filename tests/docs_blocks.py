@@ -95,6 +95,9 @@ def read_page(path: Path) -> Page:
                 kwargs["requires"] = tuple(value.split())
             elif key != "needs":
                 raise ValueError(f"{path.name}:{line}: unknown docs-test directive {key!r}")
+        if "save_as" in kwargs:  # a file the page asks you to save, in any language
+            page.blocks.append(Block(path, line, language, m.group(2), **kwargs))
+            continue
         if language in OUTPUT_LANGUAGES:
             continue
         if language not in RUN_LANGUAGES:

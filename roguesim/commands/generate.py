@@ -55,6 +55,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         help="paper: 20 rogue vehicles, 60 s, 20 Hz, as in the paper (explicit flags override)",
     )
     p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="scenario file (TOML or JSON) of rogue-highway-v0 config keys and scripted events "
+        "(docs/scenario.md); its duration and vehicle counts are defaults the flags override",
+    )
+    p.add_argument(
         "--resume",
         action="store_true",
         help="finish an interrupted run in DIR (same settings); complete episodes are kept",
@@ -84,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
         seed=args.seed,
         fmt=args.fmt,
         preset=args.preset,
+        scenario=args.config,
     )
     if args.ngsim:  # checked before the long work, not after
         check_output_file(args.ngsim, "export_ngsim.out", [args.out])

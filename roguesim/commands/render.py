@@ -100,6 +100,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--gif", action="store_true", help="write a GIF instead of an MP4 (FILE's suffix becomes .gif)"
     )
     p.add_argument("--still", metavar="PNG", help="also save the clip's middle frame as a lossless PNG")
+    p.add_argument(
+        "--config",
+        metavar="FILE",
+        help="scenario file (TOML or JSON: road, traffic, scripted events; docs/scenario.md); "
+        "not with --data",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
     p.set_defaults(func=run)
 
@@ -125,11 +131,16 @@ def run(args: argparse.Namespace) -> int:
             raise RoguesimError(
                 "--seed: not with --data (a recorded episode has its own seed; use --episode)"
             )
+        if args.config is not None:
+            raise RoguesimError("--config: not with --data (a recorded episode has its own scenario)")
         result = render_recorded(args.out, args.data, episode=args.episode, seconds=args.seconds, **common)
     else:
+        from roguesim.envs.scenario_file import load_config
+
         seconds = 10.0 if args.seconds is None else args.seconds
         seed = 0 if args.seed is None else args.seed
-        result = render_video(args.out, seconds=seconds, seed=seed, **common)
+        scenario = None if args.config is None else load_config(args.config)
+        result = render_video(args.out, seconds=seconds, seed=seed, scenario=scenario, **common)
     print(
         f"{result.path}: {result.frames} frames, {result.width}x{result.height}, {result.fps:g} fps "
         f"({result.mode} mode); simulated in {result.simulate_seconds:.1f} s, drawn and encoded in "
