@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from roguesim.envs.errors import ConfigError
+from roguesim.envs.prediction_settings import load_prediction_model, prediction_settings
 from roguesim.envs.rogue_highway import RogueHighwayEnv, merged_config
 
 if sys.version_info >= (3, 11):
@@ -54,7 +55,11 @@ def load_config(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A scenario file's config, validated against rogue-highway-v0's; pass it as `config=`."""
     data = read_scenario(path)
     try:
-        merged_config(RogueHighwayEnv.default_config(), data)
+        merged = merged_config(RogueHighwayEnv.default_config(), data)
+        # What reset() would refuse later, refused now: prediction settings and their weights file.
+        settings = prediction_settings(merged["prediction"])
+        if settings is not None and settings["weights"] is not None:
+            load_prediction_model(settings["weights"])
     except ConfigError as exc:
         raise ConfigError(f"scenario file {path}: {exc}") from None
     return data

@@ -118,6 +118,8 @@ def test_a_cut_in_event_triggers_a_cut_in_rogue_and_is_refused_for_others(tmp_pa
         ("a.json", '{"lanes_count": 3,}', "not valid JSON"),
         ("a.json", "[1, 2]", "expected a table of config keys, got list"),
         ("a.yaml", "lanes_count: 3\n", "expected a .toml or .json file"),
+        ("a.toml", '[prediction]\nweights = "nowhere.npz"\n', "'prediction.weights'"),
+        ("a.toml", "[prediction]\nhorizon = -1\n", "'prediction.horizon' = -1"),
         ("a.toml", '[[events]]\nt = 1\nvehicle = 2\naction = "swerve"\n', "'events[0].action': 'swerve'"),
         ("a.toml", '[[events]]\nt = 1\nvehicle = 2\naction = "brake"\n', "'events[0].deceleration': missing"),
         (
