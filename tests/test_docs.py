@@ -34,8 +34,8 @@ def _cli(*args: str, cwd: Path) -> None:
     )
 
 
-def _build_items(base: Path) -> None:
-    """Tiny versions of everything a page may `need`, built once for the session."""
+def build_items(base: Path) -> None:
+    """Tiny versions of everything a page may `need` (docs_blocks.WORKSPACE_ITEMS), in `base`."""
     from roguesim.generate import GenerateSettings, generate_dataset
     from roguesim.ngsim_export import export_ngsim
 
@@ -49,30 +49,33 @@ def _build_items(base: Path) -> None:
     (base / "predictor/weights").mkdir(parents=True)
 
 
+def prepare_workspace(page: Page, scratch: Path) -> Path:
+    """`scratch`/<page> holding what the page needs (items built once, in `scratch`/items)."""
+    items = scratch / "items"
+    if not items.exists():
+        building = scratch / "items.partial"
+        shutil.rmtree(building, ignore_errors=True)
+        building.mkdir(parents=True)
+        build_items(building)
+        building.rename(items)
+    work = scratch / page.path.stem
+    if work.exists():
+        return work
+    work.mkdir()
+    for item in page.needs:
+        target = work / item
+        target.parent.mkdir(parents=True, exist_ok=True)
+        if item == "benchmarks":
+            target.symlink_to(ROOT / "benchmarks")
+        else:
+            source = items / item
+            (shutil.copytree if source.is_dir() else shutil.copy2)(source, target)
+    return work
+
+
 @pytest.fixture(scope="session")
-def items(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("docs-items")
-    _build_items(base)
-    return base
-
-
-_WORKSPACES: dict[Path, Path] = {}
-
-
-def _workspace(page: Page, items: Path, tmp_path_factory) -> Path:
-    """The page's scratch directory (one per page: its blocks run in order, in the same place)."""
-    if page.path not in _WORKSPACES:
-        work = tmp_path_factory.mktemp(page.path.stem)
-        for item in page.needs:
-            target = work / item
-            target.parent.mkdir(parents=True, exist_ok=True)
-            if item == "benchmarks":
-                target.symlink_to(ROOT / "benchmarks")
-            else:
-                source = items / item
-                (shutil.copytree if source.is_dir() else shutil.copy2)(source, target)
-        _WORKSPACES[page.path] = work
-    return _WORKSPACES[page.path]
+def scratch(tmp_path_factory) -> Path:
+    return tmp_path_factory.mktemp("docs")
 
 
 def _run(block: Block, cwd: Path) -> subprocess.CompletedProcess:
@@ -89,13 +92,13 @@ def _run(block: Block, cwd: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("block", BLOCKS, ids=[b.id for b in BLOCKS])
-def test_docs_block_runs(block: Block, items: Path, tmp_path_factory) -> None:
+def test_docs_block_runs(block: Block, scratch: Path) -> None:
     if block.skip:
         pytest.skip(f"{block.id}: {block.skip}")
     for module in block.requires:
         if importlib.util.find_spec(module) is None:
             pytest.skip(f"{block.id}: needs {module}, which is not installed")
-    cwd = _workspace(PAGE_OF[block.page], items, tmp_path_factory)
+    cwd = prepare_workspace(PAGE_OF[block.page], scratch)
     if block.save_as:
         (cwd / block.save_as).write_text(block.text)
         assert (cwd / block.save_as).read_text() == block.text
