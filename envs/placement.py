@@ -138,3 +138,43 @@ def spawn_spot(
             near = float(table[moving, 4][np.argmin(np.abs(d[moving]))]) if moving.any() else None
             best = (score, lane_id, near, room_ahead, cx)
     return None if best is None else best[1:]
+
+
+def heavy_right_swaps(x: np.ndarray, movable: np.ndarray, eligible: np.ndarray) -> list[tuple[int, int]]:
+    """Which placed vehicles swap classes so heavy ones start in the right lanes: for each `movable`
+    vehicle (heavy, left of the heavy lanes), in order, the nearest along the road (`x`) of the
+    still `eligible` ones (light, in the heavy lanes, not light-only), ties to the earlier one.
+    Returns (movable, chosen) index pairs; each chosen vehicle turns heavy, so it is used once."""
+    pool = np.flatnonzero(eligible)
+    order = pool[np.lexsort((pool, x[pool]))]  # by x, then by index
+    xs = x[order]
+    n = len(order)
+    # Nearest unused position to the left / right of a sorted position (path-compressed skips).
+    left = list(range(-1, n - 1))
+    right = list(range(1, n + 1))
+    used = [False] * n
+
+    def find(links: list[int], k: int) -> int:
+        root = k
+        while 0 <= root < n and used[root]:
+            root = links[root]
+        while 0 <= k < n and used[k] and links[k] != root:
+            links[k], k = root, links[k]
+        return root
+
+    swaps = []
+    for m in np.flatnonzero(movable).tolist():
+        at = int(np.searchsorted(xs, x[m]))
+        lo, hi = find(left, at - 1), find(right, at)
+        candidates = [k for k in (lo, hi) if 0 <= k < n]
+        if not candidates:
+            break  # no light vehicle left in the heavy lanes
+        if lo >= 0:  # among equal x on the left, the earliest vehicle is the leftmost sorted one
+            while (k := find(left, lo - 1)) >= 0 and xs[k] == xs[lo]:
+                lo = k
+            candidates = [k for k in (lo, hi) if 0 <= k < n]
+        # Ties in distance go to the earlier vehicle (as min() over the placement order would).
+        best = min(candidates, key=lambda k: (abs(xs[k] - x[m]), order[k]))
+        used[best] = True
+        swaps.append((m, int(order[best])))
+    return swaps

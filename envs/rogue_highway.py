@@ -43,6 +43,7 @@ from roguesim.envs.placement import (
     capped_start_speeds,
     class_cdf,
     heavy_lanes_from,
+    heavy_right_swaps,
     lane_counts,
     spawn_spot,
 )
@@ -236,21 +237,14 @@ class RogueHighwayEnv(HighwayEnv):
         """Swap every heavy vehicle placed left of heavy_lanes_from with the nearest light,
         non-speeding vehicle in those lanes (the class mix is kept)."""
         first = heavy_lanes_from(self.config["lanes_count"])
-        if first == 0:
+        if first == 0 or not placed:
             return
-        for entry in placed:
-            if entry[1] >= first or not is_heavy(VEHICLE_CLASSES[entry[3]]):
-                continue
-            swap = [
-                other
-                for other in placed
-                if other[1] >= first
-                and other[2] not in LIGHT_ONLY
-                and not is_heavy(VEHICLE_CLASSES[other[3]])
-            ]
-            if swap:
-                other = min(swap, key=lambda o: abs(o[0] - entry[0]))
-                entry[3], other[3] = other[3], entry[3]
+        x = np.array([entry[0] for entry in placed], dtype=float)
+        right = np.array([entry[1] >= first for entry in placed])
+        heavy = np.array([is_heavy(VEHICLE_CLASSES[entry[3]]) for entry in placed])
+        light_kind = np.array([entry[2] not in LIGHT_ONLY for entry in placed])
+        for m, other in heavy_right_swaps(x, heavy & ~right, right & light_kind & ~heavy):
+            placed[m][3], placed[other][3] = placed[other][3], placed[m][3]
 
     def _cap_start_speeds(self) -> None:
         """Slow every vehicle down to a front-to-front time headway of at least START_HEADWAY to its

@@ -128,6 +128,9 @@ class TrafficArrays:
     def __init__(self, capacity: int = 128) -> None:
         self.f = np.zeros((capacity, N_FLOAT), dtype=np.float64)
         self.i = np.zeros((capacity, N_INT), dtype=np.int64)
+        # No row below this one is free (rows are freed only by release()): free_row scans from it,
+        # so filling a table of n rows costs O(n), not O(n^2).
+        self._first_free = 1
 
     @property
     def capacity(self) -> int:
@@ -138,11 +141,17 @@ class TrafficArrays:
         return np.flatnonzero(self.i[:, I.ALIVE])
 
     def free_row(self) -> int:
-        """A free row (the table doubles when full); row 0 is kept for the ego."""
-        free = np.flatnonzero(self.i[1:, I.ALIVE] == 0)
-        if free.size:
-            return int(free[0]) + 1
+        """The lowest free row (the table doubles when full); row 0 is kept for the ego."""
+        alive = self.i[:, I.ALIVE]
+        k = getattr(self, "_first_free", 1)
+        while k < len(alive):  # in short chunks: the next free row is usually the first one
+            free = np.flatnonzero(alive[k : k + 64] == 0)
+            if free.size:
+                self._first_free = k + int(free[0])
+                return self._first_free
+            k += 64
         old = self.capacity
+        self._first_free = old
         self.f = np.vstack([self.f, np.zeros_like(self.f)])
         self.i = np.vstack([self.i, np.zeros_like(self.i)])
         return old
@@ -151,6 +160,8 @@ class TrafficArrays:
         """Free `row` (its values are overwritten by the next vehicle given it)."""
         self.f[row] = 0.0
         self.i[row] = 0
+        if row >= 1:
+            self._first_free = min(getattr(self, "_first_free", 1), row)
 
     def labels(self, rows: np.ndarray) -> tuple[list[str], list[str]]:
         """(vehicle classes, behaviours) of `rows`, from their codes; row 0, the ego, is "ego"."""
