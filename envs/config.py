@@ -119,6 +119,7 @@ def scenario_defaults() -> dict:
         # Conflict warnings from the look-aheads (envs.conflict_warnings) in info["conflicts"]:
         # predicted bodies within this bumper-to-bumper gap [m]; None: no warnings.
         "conflict_margin": 1.0,
+        "replay": None,  # recorded traffic to replay, read by envs.replay_config (docs/replay.md)
     }
 
 
@@ -232,6 +233,9 @@ def validate(config: Mapping) -> None:
         )
     _validate_mix(config["vehicle_mix"])
     _validate_rogue(config["rogue"], rogue)
+    from roguesim.envs.replay_config import check_replay  # imports this module
+
+    check_replay(config.get("replay"))
 
 
 def _validate_counts(config: Mapping) -> tuple[int, int, int]:

@@ -47,6 +47,7 @@ from roguesim.envs.placement import (
 )
 from roguesim.envs.prediction_settings import default_prediction_config
 from roguesim.envs.predictor_setup import ONLINE_PREDICTORS, LivePredictor, configured_predictor
+from roguesim.envs.replay import Replay, ReplayRoad, replay_for, replay_network
 from roguesim.envs.traffic_arrays import F, I, RoadGeometry
 from roguesim.envs.traffic_kernels import settle_entry_speed, settle_start_speeds
 
@@ -93,6 +94,7 @@ class RogueHighwayEnv(HighwayEnv):
         self._step_collisions: list[dict] = []
         self._crash_times: dict[int, float] = {}  # vehicle_id -> time of its crash, vehicles on the road
         self._next_vehicle_id = 1
+        self.replay: Replay | None = None  # config["replay"]: recorded traffic (envs/replay.py)
         super().__init__(config, render_mode)
 
     @classmethod
@@ -118,6 +120,7 @@ class RogueHighwayEnv(HighwayEnv):
                     config["vehicle_mix"] = dict(config["vehicle_mix"])
             super().configure(config)
             validate(self.config)
+            self.replay = replay_for(self.config, self.replay, self.sim_dt)  # a bad recording is refused here
         except ConfigError:
             self.config.clear()  # in place: whoever holds env.config sees the restored one
             self.config.update(previous)
@@ -142,15 +145,21 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _create_road(self) -> None:
         """A straight road of `lanes_count` lanes at `speed_limit`, its traffic on arrays."""
-        network = fast_straight_road_network(
-            self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"]
-        )
-        self.road = ArrayRoad(
+        if self.replay is not None:  # the recording's road
+            network = replay_network(self.replay.rec, self.config["speed_limit"])
+            geometry, extra = self.replay.geometry(), {"replay": self.replay}
+        else:
+            network = fast_straight_road_network(
+                self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"]
+            )
+            geometry, extra = RoadGeometry(self.config["lanes_count"]), {}
+        self.road = (ReplayRoad if self.replay is not None else ArrayRoad)(
             network=network,
             np_random=self.np_random,
             record_history=self.config["show_trajectories"],
-            geometry=RoadGeometry(self.config["lanes_count"]),
+            geometry=geometry,
             rogue_color=tuple(self.config["rogue"]["color"]),
+            **extra,
         )
         self.road.new_vehicle_id = self._new_vehicle_id  # user-added highway-env vehicles too
 
@@ -171,6 +180,8 @@ class RogueHighwayEnv(HighwayEnv):
         cfg, rng = self.config, self.np_random
         self.collisions, self._step_collisions, self._crash_times = [], [], {}
         self._next_vehicle_id = 1
+        if self.replay is not None:
+            return self.replay.place(self)
         lanes = cfg["lanes_count"]
         n_other = cfg["normal_vehicles_count"] + cfg["rogue_vehicles_count"]
         length = cfg["traffic_length"]
@@ -371,6 +382,8 @@ class RogueHighwayEnv(HighwayEnv):
         every = max(1, self.config["simulation_frequency"] // 4)
         if self.steps % every:
             return
+        if self.replay is not None:
+            return self.replay.recycle(self)
         cfg, road = self.config, self.road
         t = road.traffic
         ego_x = float(t.f[0, F.X])
@@ -437,6 +450,7 @@ class RogueHighwayEnv(HighwayEnv):
         else:
             check_keys(self.config, self.default_config())
             validate(self.config)
+        self.replay = replay_for(self.config, self.replay, self.sim_dt)
         obs, info = super().reset(seed=seed, options=options)
         # Built from config["prediction"] (a hand-set predictor is kept); sees the first positions.
         self.online_predictor = configured_predictor(self)
@@ -499,6 +513,8 @@ class RogueHighwayEnv(HighwayEnv):
         info["crashes"] = len(self.collisions)
         info["rogue_crashes"] = sum(1 for r in self.collisions if r["is_rogue"])
         info["cut_ins"] = list(self.road.rogue_events) if self.road is not None else []
+        if self.replay is not None:
+            info["replay"] = self.replay.info()
         return info
 
     def render(self) -> np.ndarray | None:
@@ -512,6 +528,10 @@ class RogueHighwayEnv(HighwayEnv):
         fps = self.config["simulation_frequency" if self._record_video_wrapper else "policy_frequency"]
         # AbstractEnv.metadata is a class attribute highway-env leaves untyped.
         self.metadata = {**type(self).metadata, "render_fps": fps}  # type: ignore[misc, has-type]
+
+    def _is_truncated(self) -> bool:
+        """The time limit, or the end of a replayed recording."""
+        return bool(super()._is_truncated() or (self.replay is not None and self.replay.finished()))
 
     def _is_terminated(self) -> bool:
         return bool(

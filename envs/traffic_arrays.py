@@ -103,8 +103,9 @@ I = IntColumns(*range(len(IntColumns._fields)))  # noqa: E741 (the int table's c
 E = EventColumns(*range(len(EventColumns._fields)))
 N_FLOAT, N_INT, N_EVENT = len(F), len(I), len(E)
 
-# Behaviour codes (I.KIND); the ego is "normal" when on autopilot.
-KINDS: tuple[str, ...] = ("normal", "zigzag", "cutin", "speeding", "tailgating")
+# Behaviour codes (I.KIND); the ego is "normal" when on autopilot. "recorded": a replayed vehicle
+# tracked by the online predictor (envs.replay, `predict: "all"`); the kernels never drive it.
+KINDS: tuple[str, ...] = ("normal", "zigzag", "cutin", "speeding", "tailgating", "recorded")
 KIND_CODE = {name: k for k, name in enumerate(KINDS)}
 CLASSES: tuple[str, ...] = tuple(VEHICLE_CLASSES)  # class codes (I.VCLASS) to names
 K_CUTIN = KIND_CODE["cutin"]
