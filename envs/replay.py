@@ -217,14 +217,14 @@ class Replay:
         """Rows of the vehicles recorded at `tick` (recording ticks) hold their recorded state; those
         recorded no more leave; in reactive mode the ones about to meet a simulated vehicle switch."""
         rec, t = self.rec, road.traffic
-        waiting = np.flatnonzero(self.state <= ON_ROAD)
-        k, x, y, vx, vy = rec.at(tick, waiting)
-        gone = np.setdiff1d(np.flatnonzero(self.state == ON_ROAD), k)
-        for track in gone.tolist():
-            road.remove_row(int(self.row[track]))
+        k, x, y, vx, vy = rec.at(tick, np.flatnonzero(self.state <= ON_ROAD))
+        present = np.zeros(self.state.size, dtype=bool)
+        present[k] = True
+        for track in np.flatnonzero((self.state == ON_ROAD) & ~present).tolist():
+            road.remove_row(int(self.row[track]))  # its recording has ended: it leaves the road
             self.state[track], self.row[track] = LEFT, -1
-        new = k[self.state[k] == WAITING]
-        for track in new.tolist():
+        fresh = self.state[k] == WAITING
+        for track in k[fresh].tolist():
             self.row[track] = self._new_row(road, track)
             self.state[track] = ON_ROAD
         if self.settings["reactive"] and k.size:
@@ -232,17 +232,16 @@ class Replay:
             if switch.any():
                 self._switch(road, k[switch], x[switch], y[switch], vx[switch], vy[switch])
                 keep = ~switch
-                k, x, y, vx, vy = k[keep], x[keep], y[keep], vx[keep], vy[keep]
+                k, x, y, vx, vy, fresh = k[keep], x[keep], y[keep], vx[keep], vy[keep], fresh[keep]
         rows = self.row[k]
         f, i = t.f, t.i
         speed = np.hypot(vx, vy)
-        fresh = np.isin(k, new)
         f[rows, F.ACC] = np.where(fresh, 0.0, (speed - f[rows, F.SPEED]) / self.sim_dt)
         f[rows, F.X], f[rows, F.Y] = x, y
         f[rows, F.SPEED], f[rows, F.V0] = speed, speed
         f[rows, F.HEADING] = np.arctan2(vy, vx)
         f[rows, F.STEER] = 0.0
-        lane = np.clip(np.rint(y / rec.lane_width), 0, rec.lanes - 1).astype(np.int64)
+        lane = np.minimum(np.maximum(np.rint(y / rec.lane_width), 0), rec.lanes - 1).astype(np.int64)
         i[rows, I.LANE] = i[rows, I.TARGET] = i[rows, I.MOVE_LANE] = lane
         i[rows, I.IMPACT] = 0  # the recording is the truth: no collision push
         f[rows, F.IMPACT_X] = f[rows, F.IMPACT_Y] = 0.0

@@ -11,6 +11,7 @@ recording fits (lane count, lane width, the section of road it covers). Sources:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
@@ -60,24 +61,28 @@ class Recording:
         """[s] from the first recorded instant to the last."""
         return (self.ticks - 1) * self.dt
 
+    @functools.cached_property
+    def counts(self) -> np.ndarray:
+        """(tracks,) samples per track."""
+        return np.diff(self.offsets)
+
     def at(self, tick: float, tracks: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
         """(tracks, x, y, vx, vy) of the tracks recorded at `tick` (fractional: linear interpolation
         between samples; velocities from the segment's slope), among `tracks` (default all)."""
         k = np.arange(self.vehicle_id.size) if tracks is None else np.asarray(tracks, dtype=np.int64)
-        n = self.offsets[k + 1] - self.offsets[k]
+        n = self.counts[k]
         u = tick - self.start_tick[k]
         eps = 1e-9
         on = (u >= -eps) & (u <= n - 1 + eps)
         k, n, u = k[on], n[on], u[on]
-        j = np.clip(np.floor(u + eps), 0, np.maximum(n - 2, 0)).astype(np.int64)
-        w = np.clip(u - j, 0.0, 1.0)
+        # np.minimum / np.maximum: np.clip costs more than the rest on a few dozen tracks.
+        j = np.minimum(np.maximum(np.floor(u + eps).astype(np.int64), 0), np.maximum(n - 2, 0))
+        w = np.minimum(np.maximum(u - j, 0.0), 1.0)
         a = self.offsets[k] + j
         b = np.minimum(a + 1, self.offsets[k] + n - 1)  # a one-sample track stands still
-        x = self.x[a] + w * (self.x[b] - self.x[a])
-        y = self.y[a] + w * (self.y[b] - self.y[a])
-        vx = (self.x[b] - self.x[a]) / self.dt
-        vy = (self.y[b] - self.y[a]) / self.dt
-        return k, x, y, vx, vy
+        xa, ya = self.x[a], self.y[a]
+        dx, dy = self.x[b] - xa, self.y[b] - ya
+        return k, xa + w * dx, ya + w * dy, dx / self.dt, dy / self.dt
 
 
 @runtime_checkable
