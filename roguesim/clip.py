@@ -113,11 +113,17 @@ def render_env_config(seconds: float, weights: str | os.PathLike[str] | None) ->
     }
 
 
-def clip_env(seed: int, seconds: float, weights: str | os.PathLike[str] | None = None) -> Any:
-    """A reset rogue-highway-v0 env for a clip of `seconds`, with the online predictor enabled."""
+def clip_env(
+    seed: int, seconds: float, weights: str | os.PathLike[str] | None = None, replay: dict | None = None
+) -> Any:
+    """A reset rogue-highway-v0 env for a clip of `seconds`, with the online predictor enabled
+    (replaying recorded traffic with `replay`, the env's config["replay"])."""
     from roguesim.episode import make_env
 
-    return make_env(render_env_config(seconds, weights), seed=seed)
+    config = render_env_config(seconds, weights)
+    if replay is not None:
+        config["replay"] = replay
+    return make_env(config, seed=seed)
 
 
 def rogue_color(env: Any) -> tuple[int, int, int]:
@@ -327,12 +333,14 @@ def render_video(
     progress: bool = False,
     start: float = 0.0,
     still: str | os.PathLike[str] | None = None,
+    replay: dict | None = None,
 ) -> RenderResult:
     """Simulate `seconds` of rogue traffic and write a video with MNN look-aheads and actual tracks.
 
     The clip begins `start` simulated seconds into the episode (e.g. 3 s, once the predictor has
     the history it needs for a look-ahead). `still`: also save the clip's middle frame, lossless, as
-    a PNG there.
+    a PNG there. `replay`: the env's config["replay"] (docs/replay.md), to draw recorded traffic
+    (the clip ends with the recording).
 
     Default (future) mode: the simulation runs 5 s ahead of the drawing, so each frame shows every
     rogue vehicle's actual next 5 s (red) against the look-ahead the online predictor made at that
@@ -345,7 +353,7 @@ def render_video(
     outputs = clip_outputs(out, gif, still, "render_video")
     follow_id = parse_follow(follow)
     settings = RenderSettings(width=size[0], height=size[1], scaling=scaling)
-    env = clip_env(seed, start + seconds, weights)
+    env = clip_env(seed, start + seconds, weights, replay)
     try:
         base = env.unwrapped
         fps = float(base.config["policy_frequency"])

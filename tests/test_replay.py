@@ -363,3 +363,64 @@ def test_known_columns_include_the_sample_layout() -> None:
     names = {c.lower() for c in NGSIM_COLUMNS}
     for column in ("Vehicle_ID", "v_length", "Location", "O_Zone", "Time_Headway"):
         assert column.lower() in names
+
+
+def test_dataset_episode_replays_as_recorded(tmp_path: Path) -> None:
+    from roguesim.dataset import read_dataset
+    from roguesim.generate import GenerateSettings, generate_dataset
+
+    data = tmp_path / "data"
+    generate_dataset(
+        data, GenerateSettings(episodes=1, duration=3.0, rogues=2, normals=12, seed=3, fmt="csv")
+    )
+    table = read_dataset(data).to_pandas()
+    env = RogueHighwayEnv(
+        config={
+            "replay": {"data": str(data), "episode": 0},
+            "prediction": False,
+            "ego_autopilot": True,
+            "terminate_on_ego_crash": False,
+        }
+    )
+    env.reset(seed=0)
+    recorded_ego = int(table.vehicle_id.max()) + 1  # the dataset's ego replays under the next id
+    shift = env.replay.rec.x_shift
+    frames = 0
+    while True:
+        frame = table[table.frame == frames]
+        want = {
+            (recorded_ego if v == 0 else int(v)): (x + shift, y)
+            for v, x, y in zip(frame.vehicle_id, frame.x, frame.y)
+        }
+        got = table_positions(env)
+        assert set(got) == set(want)
+        assert max(np.hypot(got[v][0] - want[v][0], got[v][1] - want[v][1]) for v in want) < 1e-9
+        if env.step(None)[3]:
+            break
+        frames += 1
+    assert frames + 1 == 60
+    with pytest.raises(ConfigError, match="episode 4 not found"):
+        env.reset(options={"config": {"replay": {"data": str(data), "episode": 4}}})
+
+
+def test_render_draws_a_replayed_ngsim_file(small_file: Path, tmp_path: Path) -> None:
+    from roguesim.clip import render_video
+
+    out = tmp_path / "replay.mp4"
+    result = render_video(
+        out, seconds=1.0, replay={"ngsim": str(small_file), "predict": "all"}, weights="ngsim"
+    )
+    assert out.is_file() and result.frames == 20
+
+
+def test_render_cli_refuses_a_bad_ngsim_file_in_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from roguesim.cli import main
+
+    path, _ = bad_cases(tmp_path)["gap"]
+    out = tmp_path / "x.mp4"
+    assert main(["render", "--ngsim", str(path), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "vehicle 2: its track has a gap" in err and str(path) in err
+    assert not out.exists()

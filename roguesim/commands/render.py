@@ -53,6 +53,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "--episode", type=int, default=0, metavar="K", help="with --data: the episode to draw (default 0)"
     )
     p.add_argument(
+        "--ngsim",
+        metavar="FILE",
+        help="replay an NGSIM trajectory file (its first recording window) in the env, look-aheads on "
+        "every vehicle (default weights: ngsim); docs/replay.md",
+    )
+    p.add_argument(
         "--seconds",
         type=float,
         default=None,
@@ -118,7 +124,15 @@ def run(args: argparse.Namespace) -> int:
         start=args.start,
         still=args.still,
     )
-    if args.data is not None:
+    if args.ngsim is not None:
+        if args.data is not None:
+            raise RoguesimError("--ngsim: not with --data (one recording at a time)")
+        common["weights"] = "ngsim" if args.weights is None else args.weights
+        seconds = 10.0 if args.seconds is None else args.seconds
+        seed = 0 if args.seed is None else args.seed
+        replay = {"ngsim": args.ngsim, "predict": "all"}
+        result = render_video(args.out, seconds=seconds, seed=seed, replay=replay, **common)
+    elif args.data is not None:
         if args.seed is not None:
             raise RoguesimError(
                 "--seed: not with --data (a recorded episode has its own seed; use --episode)"
