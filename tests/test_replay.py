@@ -424,3 +424,38 @@ def test_render_cli_refuses_a_bad_ngsim_file_in_one_line(
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "vehicle 2: its track has a gap" in err and str(path) in err
     assert not out.exists()
+
+
+def weaving_file(tmp_path: Path) -> Path:
+    """Four vehicles over 12 s whose speeds and lateral positions wave: CV's errors are not zero."""
+    frames = np.arange(0, 121)
+    tracks = []
+    for v in range(4):
+        t = frames * 0.1
+        y_ft = 100.0 + 120.0 * v + 80.0 * t + 15.0 * np.sin(0.8 * t + v)
+        tracks.append(
+            {"id": v + 1, "frames": frames, "lane": v % 3 + 1, "y_ft": y_ft, "x_ft": np.sin(0.5 * t + v)}
+        )
+    return write_ngsim(tmp_path / "weave.csv", tracks)
+
+
+def test_live_accuracy_on_replay_equals_evaluate_where_the_inputs_are_the_same(tmp_path: Path) -> None:
+    from roguesim.envs.replay_accuracy import replay_accuracy
+
+    result = replay_accuracy(weaving_file(tmp_path))
+    live, offline = result["live"], result["offline"]
+    assert live["count"][-1] == offline["windows"] == 4 * (121 - 80 + 1)
+    assert live["cv"][-1] == pytest.approx(offline["cv"][-1], rel=0, abs=1e-6)
+    assert offline["cv"][-1] > 0.5  # a real error, not two zeros
+    assert live["count"][0] > offline["windows"]  # live also scores 1 s ahead near a track's end
+
+
+@pytest.mark.skipif(not SAMPLE.is_file(), reason="the NGSIM sample is not on this machine")
+def test_live_accuracy_equals_evaluate_on_every_window_of_the_sample() -> None:
+    from roguesim.envs.replay_accuracy import replay_accuracy
+
+    for start, _ in recording_windows(read_rows(SAMPLE)):
+        result = replay_accuracy(SAMPLE, start)
+        live, offline = result["live"], result["offline"]
+        assert live["count"][-1] == offline["windows"], start
+        assert live["cv"][-1] == pytest.approx(offline["cv"][-1], rel=0, abs=1e-6), start
