@@ -7,6 +7,7 @@ run, so the count holds), or `--ngsim FILE` (its count varies; the synthetic run
 CPU time of the process, best of `--repeat` interleaved runs.
 
     python benchmarks/replay_bench.py [--vehicles 100 1000] [--steps 400] [--ngsim FILE]
+    python benchmarks/replay_bench.py --accuracy FILE [--weights W]   # live vs evaluate, every window
 """
 
 from __future__ import annotations
@@ -78,6 +79,45 @@ def compare(path: Path, steps: int, repeat: int, predict: bool) -> None:
     )
 
 
+def pooled(parts: list[tuple[list, list]]) -> list[float]:
+    """RMSE per horizon over several (rmse, count) reports, weighted by their counts."""
+    sse = np.sum([np.square(np.nan_to_num(np.array(r, dtype=float))) * np.array(c) for r, c in parts], axis=0)
+    n = np.sum([np.array(c) for _, c in parts], axis=0)
+    return (np.sqrt(sse / np.maximum(n, 1))).tolist()
+
+
+def accuracy(path: Path, weights: str) -> None:
+    """Live RMSE on the replay beside evaluate's on the same tracks, every recording window, pooled."""
+    from roguesim.envs.replay_accuracy import replay_accuracy
+    from roguesim.envs.replay_ngsim import read_rows, recording_windows
+
+    def fmt(values: list) -> str:
+        return " / ".join("--" if v is None else f"{v:.2f}" for v in values)
+
+    parts: dict[str, list] = {"live mnn": [], "live cv": [], "offline mnn": [], "offline cv": []}
+    print(f"{'window':>9} {'windows':>7}  {'live MNN':<33} {'evaluate MNN':<33} {'live CV':<33} evaluate CV")
+    for start, _ in recording_windows(read_rows(path)):
+        r = replay_accuracy(path, start, weights)
+        live, off = r["live"], r["offline"]
+        n = off["windows"]
+        cells = (fmt(live["mnn"]), fmt(off["mnn"]), fmt(live["cv"]))
+        print(f"{start:9g} {n:7d}  " + " ".join(f"{c:<33}" for c in cells) + f" {fmt(off['cv'])}")
+        parts["live mnn"].append((live["mnn"], live["count"]))
+        parts["live cv"].append((live["cv"], live["count"]))
+        parts["offline mnn"].append((off["mnn"], [n] * 5))
+        parts["offline cv"].append((off["cv"], [n] * 5))
+    total = sum(c[-1] for _, c in parts["offline cv"])
+    cells = tuple(fmt(pooled(parts[k])) for k in ("live mnn", "offline mnn", "live cv"))
+    print(
+        f"{'pooled':>9} {total:7d}  "
+        + " ".join(f"{c:<33}" for c in cells)
+        + f" {fmt(pooled(parts['offline cv']))}"
+    )
+    print(
+        "(RMSE [m] at 1 / 2 / 3 / 4 / 5 s; live counts every matured prediction, evaluate every 8 s window)"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--vehicles", type=int, nargs="+", default=[100, 1000])
@@ -85,7 +125,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--ngsim", type=Path, help="also replay this NGSIM file")
     parser.add_argument("--predict", action="store_true", help="online look-ahead on every vehicle of both")
+    parser.add_argument("--accuracy", type=Path, metavar="FILE", help="live vs evaluate on FILE's windows")
+    parser.add_argument("--weights", default="ngsim-paper", help="with --accuracy (default ngsim-paper)")
     args = parser.parse_args()
+    if args.accuracy is not None:
+        accuracy(args.accuracy, args.weights)
+        return
     print("vehicles  replay us/step  synthetic us/step  ratio")
     with tempfile.TemporaryDirectory() as tmp:
         for n in args.vehicles:
