@@ -459,3 +459,26 @@ def test_live_accuracy_equals_evaluate_on_every_window_of_the_sample() -> None:
         live, offline = result["live"], result["offline"]
         assert live["count"][-1] == offline["windows"], start
         assert live["cv"][-1] == pytest.approx(offline["cv"][-1], rel=0, abs=1e-6), start
+
+
+def test_reset_replays_again_and_copies_continue_the_same_episode(tmp_path: Path) -> None:
+    import copy
+    import pickle
+
+    env = replay_env(chase_file(tmp_path), reactive=True, rogues=1)
+    env.reset(seed=4)
+    replay = env.replay
+    first = [table_positions(env) for _ in range(40) if env.step(None)]
+    env.reset(seed=4)
+    assert env.replay is replay  # the recording is read once
+    again = [table_positions(env) for _ in range(40) if env.step(None)]
+    assert first == again
+    env.reset(seed=4)
+    for _ in range(20):
+        env.step(None)
+    twins = [copy.deepcopy(env), pickle.loads(pickle.dumps(env))]
+    for _ in range(20):
+        env.step(None)
+        for twin in twins:
+            twin.step(None)
+    assert all(table_positions(twin) == table_positions(env) == first[-1] for twin in twins)
