@@ -69,7 +69,7 @@ def compare(path: Path, steps: int, repeat: int, predict: bool) -> None:
         others = max(int(round(count)) - 1, 1)
         # The same density; with --predict every vehicle is a rogue, so every one is predicted.
         normals, rogues = (0, others) if predict else (others, 0)
-        synthetic = {**common, "lanes_count": LANES, "normal_vehicles_count": normals}
+        synthetic: dict = {**common, "lanes_count": LANES, "normal_vehicles_count": normals}
         synthetic.update(rogue_vehicles_count=rogues, traffic_length=SPACING_M * others / LANES)
         s, _ = cpu_per_step(synthetic, steps)
         best_r, best_s = min(best_r, r), min(best_s, s)
@@ -107,7 +107,7 @@ def accuracy(path: Path, weights: str) -> None:
         parts["offline mnn"].append((off["mnn"], [n] * 5))
         parts["offline cv"].append((off["cv"], [n] * 5))
     total = sum(c[-1] for _, c in parts["offline cv"])
-    cells = tuple(fmt(pooled(parts[k])) for k in ("live mnn", "offline mnn", "live cv"))
+    cells = (fmt(pooled(parts["live mnn"])), fmt(pooled(parts["offline mnn"])), fmt(pooled(parts["live cv"])))
     print(
         f"{'pooled':>9} {total:7d}  "
         + " ".join(f"{c:<33}" for c in cells)

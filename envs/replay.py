@@ -84,43 +84,32 @@ class Replay:
         self.rec = rec
         self.ratio = sim_dt / rec.dt  # recording ticks per env tick
         self.sim_dt = sim_dt
-        n = rec.vehicle_id.size
-        self.last_tick = rec.start_tick + np.diff(rec.offsets) - 1
         self.kind = KIND_CODE["recorded" if settings["predict"] == "all" else "normal"]
         heavy = np.array([is_heavy(VEHICLE_CLASSES[c]) for c in rec.vehicle_class], dtype=np.int64)
         self._class_code = np.array([CLASSES.index(c) for c in rec.vehicle_class], dtype=np.int64)
         self._heavy = heavy
         # Mean recorded speed of each track: the desired speed of its driver if it is switched.
-        self._mean_speed = np.maximum(
-            np.array(
-                [
-                    abs(rec.x[b - 1] - rec.x[a]) / max((b - a - 1) * rec.dt, rec.dt)
-                    for a, b in zip(rec.offsets[:-1], rec.offsets[1:])
-                ]
-            ),
-            1.0,
-        )
-        self.row = np.full(n, -1, dtype=np.int64)
-        self.state = np.zeros(n, dtype=np.int8)
-        self.tick = 0
-        self.rogue_ids: dict[int, str] = {}  # injected rogue vehicle_id -> behaviour
-        self.switched: list[dict] = []
-        self._reported = 0
+        first, last = rec.offsets[:-1], rec.offsets[1:] - 1
+        span = np.maximum(last - first, 1) * rec.dt
+        self._mean_speed = np.maximum(np.abs(rec.x[last] - rec.x[first]) / span, 1.0)
+        self.reset_state()
         self._env: Any = None  # the env whose drivers a switched vehicle gets (set by place)
 
     # ----- reset -----------------------------------------------------------------------------------
 
     def geometry(self) -> RoadGeometry:
+        """The kernels' road: the recording's lanes and lane width."""
         return RoadGeometry(self.rec.lanes, self.rec.lane_width)
 
     def reset_state(self) -> None:
+        """No recorded vehicle on the road yet, none switched, the clock at the first instant."""
         n = self.rec.vehicle_id.size
         self.row = np.full(n, -1, dtype=np.int64)
         self.state = np.zeros(n, dtype=np.int8)
         self.tick = 0
-        self.rogue_ids = {}
-        self.switched = []
-        self._reported = 0
+        self.rogue_ids: dict[int, str] = {}  # injected rogue vehicle_id -> behaviour
+        self.switched: list[dict] = []  # every reactive switch this episode
+        self._reported = 0  # of them already in an info
 
     def place(self, env: Any) -> None:
         """Reset: the recorded vehicles at the first instant, the ego in the widest gap, the rogues."""

@@ -45,7 +45,7 @@ def replay_accuracy(
         live = env.online_predictor.accuracy()
     finally:
         env.close()
-    rows = read_rows(path)
+    rows = read_rows(os.fspath(path))
     first = int(rows.cols["frame"].min())
     window = next((a, b) for a, b in recording_windows(rows) if a - 1e-9 <= start <= b + 1e-9)
     lo, hi = first + round(start / NGSIM_DT), first + round(window[1] / NGSIM_DT)
