@@ -121,6 +121,7 @@ def scenario_defaults() -> dict:
         "conflict_margin": 1.0,
         # Scripted events (envs.scripted_events): [{"t": 12.0, "vehicle": 7, "action": "cut_in"}, ...].
         "events": [],
+        "replay": None,  # recorded traffic to replay, read by envs.replay_config (docs/replay.md)
     }
 
 
@@ -234,6 +235,9 @@ def validate(config: Mapping) -> None:
         )
     _validate_mix(config["vehicle_mix"])
     _validate_rogue(config["rogue"], rogue)
+    from roguesim.envs.replay_config import check_replay  # imports this module
+
+    check_replay(config.get("replay"))
 
 
 def _validate_counts(config: Mapping) -> tuple[int, int, int]:

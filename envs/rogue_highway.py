@@ -49,6 +49,7 @@ from roguesim.envs.placement import (
 )
 from roguesim.envs.prediction_settings import default_prediction_config
 from roguesim.envs.predictor_setup import ONLINE_PREDICTORS, LivePredictor, configured_predictor
+from roguesim.envs.replay import Replay, ReplayRoad, replay_for, replay_network
 from roguesim.envs.scripted_events import EventScript, parse_events
 from roguesim.envs.traffic_arrays import F, I, RoadGeometry
 from roguesim.envs.traffic_kernels import settle_entry_speed, settle_start_speeds
@@ -119,6 +120,7 @@ class RogueHighwayEnv(HighwayEnv):
         self._crash_times: dict[int, float] = {}  # vehicle_id -> time of its crash, vehicles on the road
         self._next_vehicle_id = 1
         self._events = EventScript(())
+        self.replay: Replay | None = None  # config["replay"]: recorded traffic (envs/replay.py)
         super().__init__(config, render_mode)
 
     @classmethod
@@ -134,8 +136,15 @@ class RogueHighwayEnv(HighwayEnv):
         """Merge `config` over the current config (nested "rogue" key by key) and validate the result;
         a refused config (ConfigError) leaves the current one as it was."""
         merged = merged_config(self.config, config)
+        previous = copy.deepcopy(self.config)
         self.config.clear()  # in place: whoever holds env.config sees the new one
         self.config.update(merged)
+        try:
+            self.replay = replay_for(self.config, self.replay, self.sim_dt)  # a bad recording is refused here
+        except ConfigError:
+            self.config.clear()
+            self.config.update(previous)
+            raise
 
     # ----- scene ---------------------------------------------------------------------------------
 
@@ -156,15 +165,21 @@ class RogueHighwayEnv(HighwayEnv):
 
     def _create_road(self) -> None:
         """A straight road of `lanes_count` lanes at `speed_limit`, its traffic on arrays."""
-        network = fast_straight_road_network(
-            self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"]
-        )
-        self.road = ArrayRoad(
+        if self.replay is not None:  # the recording's road
+            network = replay_network(self.replay.rec, self.config["speed_limit"])
+            geometry, extra = self.replay.geometry(), {"replay": self.replay}
+        else:
+            network = fast_straight_road_network(
+                self.config["lanes_count"], length=self._road_length(), speed_limit=self.config["speed_limit"]
+            )
+            geometry, extra = RoadGeometry(self.config["lanes_count"]), {}
+        self.road = (ReplayRoad if self.replay is not None else ArrayRoad)(
             network=network,
             np_random=self.np_random,
             record_history=self.config["show_trajectories"],
-            geometry=RoadGeometry(self.config["lanes_count"]),
+            geometry=geometry,
             rogue_color=tuple(self.config["rogue"]["color"]),
+            **extra,
         )
         self.road.new_vehicle_id = self._new_vehicle_id  # user-added highway-env vehicles too
 
@@ -187,6 +202,8 @@ class RogueHighwayEnv(HighwayEnv):
         cfg, rng = self.config, self.np_random
         self.collisions, self._step_collisions, self._crash_times = [], [], {}
         self._next_vehicle_id = 1
+        if self.replay is not None:
+            return self.replay.place(self)
         lanes = cfg["lanes_count"]
         n_other = cfg["normal_vehicles_count"] + cfg["rogue_vehicles_count"]
         length = cfg["traffic_length"]
@@ -384,6 +401,8 @@ class RogueHighwayEnv(HighwayEnv):
         every = max(1, self.config["simulation_frequency"] // 4)
         if self.steps % every:
             return
+        if self.replay is not None:
+            return self.replay.recycle(self)
         cfg, road = self.config, self.road
         t = road.traffic
         ego_x = float(t.f[0, F.X])
@@ -451,6 +470,7 @@ class RogueHighwayEnv(HighwayEnv):
             check_keys(self.config, self.default_config())
             check_config(self.config)
         self._events = EventScript(parse_events(self.config["events"]))
+        self.replay = replay_for(self.config, self.replay, self.sim_dt)
         obs, info = super().reset(seed=seed, options=options)
         # Built from config["prediction"] (a hand-set predictor is kept); sees the first positions.
         self.online_predictor = configured_predictor(self)
@@ -515,6 +535,8 @@ class RogueHighwayEnv(HighwayEnv):
         info["cut_ins"] = list(self.road.rogue_events) if self.road is not None else []
         if self.config["events"]:
             info["scripted_events"], self._events.reported = self._events.reported, []
+        if self.replay is not None:
+            info["replay"] = self.replay.info()
         return info
 
     def render(self) -> np.ndarray | None:
@@ -528,6 +550,10 @@ class RogueHighwayEnv(HighwayEnv):
         fps = self.config["simulation_frequency" if self._record_video_wrapper else "policy_frequency"]
         # AbstractEnv.metadata is a class attribute highway-env leaves untyped.
         self.metadata = {**type(self).metadata, "render_fps": fps}  # type: ignore[misc, has-type]
+
+    def _is_truncated(self) -> bool:
+        """The time limit, or the end of a replayed recording."""
+        return bool(super()._is_truncated() or (self.replay is not None and self.replay.finished()))
 
     def _is_terminated(self) -> bool:
         return bool(
