@@ -10,6 +10,8 @@ from roguesim.envs.config import BEHAVIOURS, VEHICLE_CLASSES, VehicleClass
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.online import OnlinePredictor
 from roguesim.envs.predictions import Predictions
+from roguesim.envs.replay_ngsim import NGSIMSource
+from roguesim.envs.replay_source import ArraySource, Recording, ReplaySource
 from roguesim.envs.rogue_highway import RogueHighwayEnv
 from roguesim.envs.scenario_file import load_config
 from roguesim.envs.snapshot import TrafficSnapshot, traffic_snapshot
@@ -31,6 +33,10 @@ _register()
 
 __all__ = [
     "BEHAVIOURS",
+    "ArraySource",
+    "NGSIMSource",
+    "Recording",
+    "ReplaySource",
     "ENV_ID",
     "PREDICTIONS_ENV_ID",
     "ConfigError",
