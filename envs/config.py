@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from roguesim.envs.errors import ConfigError
+from roguesim.predictor.conflict_criterion import DEFAULT_THRESHOLD
 
 
 @dataclass(frozen=True)
@@ -117,8 +118,10 @@ def scenario_defaults() -> dict:
         "rogue": default_rogue_config(),
         "prediction": None,  # online-prediction settings, read by envs.prediction_settings
         # Conflict warnings from the look-aheads (envs.conflict_warnings) in info["conflicts"]:
-        # predicted bodies within this bumper-to-bumper gap [m]; None: no warnings.
+        # the bumper-to-bumper gap [m] below which a pair is in conflict; None: no warnings.
         "conflict_margin": 1.0,
+        # Risk (probability of the look-ahead's modes in conflict) at which a warning is raised.
+        "conflict_threshold": DEFAULT_THRESHOLD,
     }
 
 
@@ -275,6 +278,8 @@ def _validate_road(config: Mapping) -> float:
     margin = config["conflict_margin"]
     if margin is not None and not 0 <= _number("conflict_margin", margin) <= 10:
         _fail("conflict_margin", margin, "expected a gap in [0, 10] metres (or None: no warnings)")
+    if not 0 <= _number("conflict_threshold", config["conflict_threshold"]) <= 1:
+        _fail("conflict_threshold", config["conflict_threshold"], "expected a risk in [0, 1]")
     return length
 
 

@@ -1,10 +1,14 @@
-"""Conflict warnings: which rogue's look-ahead meets which vehicle's path, how soon and where.
+"""Conflict warnings: which rogue's look-ahead is predicted to conflict with which vehicle, how
+likely, how soon and where.
 
-At a step, each ready rogue vehicle's 5 s look-ahead is set against every other vehicle's
-constant-velocity path over the same offsets (the ego's included); a pair whose predicted bodies
-overlap, or come within `margin` metres bumper to bumper, is a warning, at its first predicted
-time (the geometry is `roguesim.predictor.conflicts`). The same function scores any look-ahead:
-the conflict study passes the rogues' constant-velocity paths to compare with the MNN's.
+At a step, each ready rogue vehicle's look-ahead (its modes and their probabilities where the
+predictor has them, else its one path) is set against every other vehicle's path over the same
+offsets: another ready rogue's own look-ahead (its mean), every other vehicle (the ego's included)
+at constant velocity. The test is the one the scorer counts (`roguesim.predictor.conflict_criterion`:
+same lane, bumper gap below 1 m or time to collision below 1.5 s); a pair's risk is the probability
+of the modes in conflict (0 or 1 for a point predictor), and a warning is raised at risk >=
+`threshold`. The same function scores any look-ahead: the conflict study passes the rogues'
+constant-velocity paths to compare with the MNN's.
 """
 
 from __future__ import annotations
@@ -17,11 +21,11 @@ import numpy as np
 
 from roguesim.envs.snapshot import TrafficSnapshot
 from roguesim.envs.traffic_arrays import F, I
-from roguesim.predictor.conflicts import (
+from roguesim.predictor.conflict_criterion import (
+    DEFAULT_THRESHOLD,
+    GAP_MIN,
     constant_velocity_paths,
-    first_conflicts_with_cv,
-    lookahead_conflicts,
-    path_headings,
+    lookahead_risk,
 )
 from roguesim.predictor.kernel_cache import numba_cache_dir
 
@@ -85,8 +89,61 @@ def no_warnings() -> dict:
     return {
         "rogue_ids": np.zeros(0, np.int64),
         "other_ids": np.zeros(0, np.int64),
+        "risk": np.zeros(0),
         "time_to_conflict": np.zeros(0),
         "where": np.zeros((0, 2)),
+    }
+
+
+def step_risks(
+    bodies: Bodies | TrafficSnapshot,
+    ids: np.ndarray,
+    ready: np.ndarray,
+    positions: np.ndarray,
+    offsets: np.ndarray,
+    modes: np.ndarray | None = None,
+    mode_probs: np.ndarray | None = None,
+    gap_min: float = GAP_MIN,
+    max_severity: float = 1.0,
+) -> dict:
+    """Every pair (ready rogue, other vehicle) that some mode brings below `max_severity`, as arrays:
+    rogue id, other id, risk, time to conflict [s] (inf: none at the thresholds), place (x, y) [m]
+    and severity (`predictor.conflict_criterion.severity`, smallest over the modes).
+
+    `ids`, `ready`, `positions` (n, N, 2), `offsets` (N,) and optionally `modes` (n, K, N, 2) and
+    `mode_probs` (n, K) are a step's look-ahead (the online predictor's `Predictions`).
+    """
+    if isinstance(bodies, TrafficSnapshot):
+        bodies = bodies_of(bodies)
+    ids = np.asarray(ids, dtype=np.int64)
+    positions = np.asarray(positions, dtype=np.float64)
+    offsets = np.asarray(offsets, dtype=np.float64)
+    use = np.asarray(ready, dtype=bool)
+    if not use.any() or len(bodies.ids) == 0:
+        return {**no_warnings(), "severity": np.zeros(0)}
+    own = rows_of(bodies.ids, ids)
+    own[~use] = -1  # only ready look-aheads warn; one of a vehicle not on the road cannot be placed
+    if modes is None:
+        modes, mode_probs = positions[:, None], np.ones((len(ids), 1))
+    found = lookahead_risk(
+        modes,
+        np.asarray(mode_probs),
+        positions,  # a rogue's neighbours see its own look-ahead
+        own,
+        bodies.positions,
+        bodies.velocities,
+        bodies.dims,
+        offsets,
+        gap_min=gap_min,
+        max_severity=max_severity,
+    )
+    return {
+        "rogue_ids": ids[found.a],
+        "other_ids": bodies.ids[found.b].copy(),
+        "risk": found.risk,
+        "time_to_conflict": found.time,
+        "where": found.point,
+        "severity": found.severity,
     }
 
 
@@ -96,73 +153,17 @@ def conflict_warnings(
     ready: np.ndarray,
     positions: np.ndarray,
     offsets: np.ndarray,
-    margin: float = 1.0,
-    backend: str = "numba",
+    margin: float = GAP_MIN,
+    modes: np.ndarray | None = None,
+    mode_probs: np.ndarray | None = None,
+    threshold: float = DEFAULT_THRESHOLD,
 ) -> dict:
-    """Warnings as arrays: rogue id, other id, time to conflict [s] and place (x, y) [m] of each.
-
-    `ids`, `ready`, `positions` (n, N, 2) and `offsets` (N,) are a step's look-ahead (the online
-    predictor's `Predictions`); only ready rows warn. Every vehicle of `bodies` (or of a snapshot)
-    is a possible other party, moving at its current velocity. backend "numba": one compiled pass
-    (`predictor.conflicts.lookahead_conflicts`); "numpy": the NumPy reference search. The two are
-    equal bit for bit (tests/test_env_conflicts.py).
-    """
-    if isinstance(bodies, TrafficSnapshot):
-        bodies = bodies_of(bodies)
-    if backend == "numba":
-        # One compiled pass (predictor.conflicts.lookahead_conflicts), equal to the search below.
-        ids = np.asarray(ids, dtype=np.int64)
-        use = np.asarray(ready, dtype=bool)
-        if not use.any() or len(bodies.ids) == 0:
-            return no_warnings()
-        found = lookahead_conflicts(
-            positions,
-            use,
-            rows_of(bodies.ids, ids),
-            bodies.positions,
-            bodies.velocities,
-            bodies.headings,
-            bodies.dims,
-            offsets,
-            margin,
-        )
-        return {
-            "rogue_ids": ids[found.a],
-            "other_ids": bodies.ids[found.b],
-            "time_to_conflict": found.time,
-            "where": found.point,
-        }
-    use = np.asarray(ready, dtype=bool)
-    if not use.any() or len(bodies.ids) == 0:
-        return no_warnings()
-    row_of = {int(v): k for k, v in enumerate(bodies.ids.tolist())}
-    rogue_ids = np.asarray(ids, dtype=np.int64)[use]
-    rows = np.array([row_of.get(int(v), -1) for v in rogue_ids.tolist()], dtype=np.int64)
-    seen = rows >= 0  # a look-ahead of a vehicle not on the road now cannot be placed
-    rogue_ids, rows = rogue_ids[seen], rows[seen]
-    paths = np.asarray(positions, dtype=np.float64)[use][seen]
-    if rows.size == 0:
-        return no_warnings()
-    headings = path_headings(paths, bodies.positions[rows], bodies.headings[rows])
-    found = first_conflicts_with_cv(
-        paths,
-        headings,
-        bodies.dims[rows],
-        bodies.positions,
-        bodies.velocities,
-        bodies.headings,
-        bodies.dims,
-        offsets,
-        margin=margin,
-        exclude=rows[:, None] == np.arange(len(bodies.ids))[None, :],
-        backend=backend,
-    )
-    return {
-        "rogue_ids": rogue_ids[found.a],
-        "other_ids": bodies.ids[found.b].copy(),
-        "time_to_conflict": found.time,
-        "where": found.point,
-    }
+    """The warnings of a step as arrays (`step_risks`' pairs with risk >= `threshold` and > 0):
+    rogue id, other id, risk, time to conflict [s] and place (x, y) [m] of each; `margin` is the
+    bumper gap [m] below which a pair is in conflict."""
+    risks = step_risks(bodies, ids, ready, positions, offsets, modes, mode_probs, gap_min=margin)
+    keep = (risks["risk"] >= threshold) & (risks["risk"] > 0)
+    return {key: value[keep] for key, value in risks.items() if key != "severity"}
 
 
 def rows_of(table_ids: np.ndarray, ids: np.ndarray) -> np.ndarray:
@@ -209,10 +210,17 @@ def as_records(warnings: dict) -> list[dict]:
     sub-envs with different numbers of warnings.
     """
     return [
-        {"rogue_id": int(r), "other_id": int(o), "time_to_conflict": float(t), "where": (float(x), float(y))}
-        for r, o, t, (x, y) in zip(
+        {
+            "rogue_id": int(r),
+            "other_id": int(o),
+            "risk": float(p),
+            "time_to_conflict": float(t),
+            "where": (float(x), float(y)),
+        }
+        for r, o, p, t, (x, y) in zip(
             warnings["rogue_ids"].tolist(),
             warnings["other_ids"].tolist(),
+            warnings["risk"].tolist(),
             warnings["time_to_conflict"].tolist(),
             warnings["where"].tolist(),
         )

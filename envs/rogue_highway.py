@@ -483,8 +483,9 @@ class RogueHighwayEnv(HighwayEnv):
             if margin is not None and isinstance(op, ONLINE_PREDICTORS):
                 p = op.current
                 self.conflicts = conflict_warnings(
-                    road_bodies(self), p.ids, p.ready, p.positions, p.offsets, margin
-                )
+                    road_bodies(self), p.ids, p.ready, p.positions, p.offsets, margin,
+                    p.modes, p.mode_probs, self.config["conflict_threshold"],
+                )  # fmt: skip
                 info["conflicts"] = as_records(self.conflicts)
 
     def _info(self, obs: Any, action: Action | None = None) -> dict:

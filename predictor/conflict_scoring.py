@@ -1,8 +1,8 @@
 """Scoring conflict warnings against what really happened: events, recall at a lead, false alarms.
 
-Real conflicts are read off each step's traffic: a follower and its leader in the same lane whose
-bumper-to-bumper gap is below `gap_min` or whose time to collision (gap over closing speed, when
-closing) is below `ttc_max`, and crashes. An *event* is the onset of a real conflict of a pair: its
+Real conflicts are read off each step's traffic: a follower and its leader in the same lane in
+conflict by `predictor.conflict_criterion` (bumper gap below `gap_min` or time to collision below
+`ttc_max`), and crashes. An *event* is the onset of a real conflict of a pair: its
 first step, or its first after the pair has been out of conflict for `cooldown` seconds.
 
 A warning is a pair flagged at a step (with its predicted time to conflict). For each event the
@@ -16,27 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from roguesim.predictor.conflict_criterion import GAP_MIN, TTC_MAX, gap_and_ttc, in_conflict
 from roguesim.predictor.errors import PredictorError
 
-
-def gap_and_ttc(
-    x_follower: np.ndarray,
-    length_follower: np.ndarray,
-    speed_follower: np.ndarray,
-    x_leader: np.ndarray,
-    length_leader: np.ndarray,
-    speed_leader: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Bumper-to-bumper gap [m] and time to collision [s] of followers behind their leaders.
-
-    Positions are body centres along the road; TTC is the gap (0 if the bodies overlap) over the
-    closing speed, inf unless the follower closes in by more than 1 cm/s.
-    """
-    gap = (x_leader - x_follower) - (length_leader + length_follower) / 2
-    closing = speed_follower - speed_leader
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ttc = np.where(closing > 0.01, np.maximum(gap, 0.0) / np.maximum(closing, 0.01), np.inf)
-    return gap, ttc
+__all__ = ["following_conflicts", "gap_and_ttc", "score_warnings"]
 
 
 def following_conflicts(
@@ -44,8 +27,8 @@ def following_conflicts(
     speed: np.ndarray,
     length: np.ndarray,
     leader: np.ndarray,
-    gap_min: float = 1.0,
-    ttc_max: float = 1.5,
+    gap_min: float = GAP_MIN,
+    ttc_max: float = TTC_MAX,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Followers in conflict with their leaders at one step: (follower rows, leader rows, TTC [s]).
 
@@ -56,7 +39,7 @@ def following_conflicts(
     f = np.nonzero(leader >= 0)[0]
     lead = leader[f]
     gap, ttc = gap_and_ttc(x[f], length[f], speed[f], x[lead], length[lead], speed[lead])
-    hit = (gap < gap_min) | (ttc < ttc_max)
+    hit = in_conflict(gap, ttc, gap_min, ttc_max)
     return f[hit], lead[hit], ttc[hit]
 
 
