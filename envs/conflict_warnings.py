@@ -105,13 +105,16 @@ def step_risks(
     mode_probs: np.ndarray | None = None,
     gap_min: float = GAP_MIN,
     max_severity: float = 1.0,
+    backend: str = "numba",
 ) -> dict:
     """Every pair (ready rogue, other vehicle) that some mode brings below `max_severity`, as arrays:
     rogue id, other id, risk, time to conflict [s] (inf: none at the thresholds), place (x, y) [m]
     and severity (`predictor.conflict_criterion.severity`, smallest over the modes).
 
     `ids`, `ready`, `positions` (n, N, 2), `offsets` (N,) and optionally `modes` (n, K, N, 2) and
-    `mode_probs` (n, K) are a step's look-ahead (the online predictor's `Predictions`).
+    `mode_probs` (n, K) are a step's look-ahead (the online predictor's `Predictions`). backend
+    "numba": one compiled pass; "numpy": the NumPy reference, equal to the bit
+    (`predictor.conflict_criterion.lookahead_risk`).
     """
     if isinstance(bodies, TrafficSnapshot):
         bodies = bodies_of(bodies)
@@ -136,6 +139,7 @@ def step_risks(
         offsets,
         gap_min=gap_min,
         max_severity=max_severity,
+        backend=backend,
     )
     return {
         "rogue_ids": ids[found.a],
@@ -157,11 +161,12 @@ def conflict_warnings(
     modes: np.ndarray | None = None,
     mode_probs: np.ndarray | None = None,
     threshold: float = DEFAULT_THRESHOLD,
+    backend: str = "numba",
 ) -> dict:
     """The warnings of a step as arrays (`step_risks`' pairs with risk >= `threshold` and > 0):
     rogue id, other id, risk, time to conflict [s] and place (x, y) [m] of each; `margin` is the
     bumper gap [m] below which a pair is in conflict."""
-    risks = step_risks(bodies, ids, ready, positions, offsets, modes, mode_probs, gap_min=margin)
+    risks = step_risks(bodies, ids, ready, positions, offsets, modes, mode_probs, margin, backend=backend)
     keep = (risks["risk"] >= threshold) & (risks["risk"] > 0)
     return {key: value[keep] for key, value in risks.items() if key != "severity"}
 

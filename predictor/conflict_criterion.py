@@ -205,7 +205,12 @@ def lookahead_risk(
         raise PredictorError(f"lookahead_risk: backend = {backend!r}, expected 'numba' or 'numpy'")
     if N and np.any(np.diff(np.concatenate([[0.0], times])) <= 0):
         raise PredictorError("lookahead_risk: times must be positive and increasing")
-    for name, value in (("modes", modes), ("paths", paths), ("positions", positions), ("velocities", velocities)):
+    for name, value in (
+        ("modes", modes),
+        ("paths", paths),
+        ("positions", positions),
+        ("velocities", velocities),
+    ):
         if not np.all(np.isfinite(value)):
             raise PredictorError(f"lookahead_risk: {name} hold a non-finite value")
     path_of = np.full(m, -1, np.int64)
@@ -458,9 +463,7 @@ def _candidates(
     vb = np.diff(others[..., 0], axis=1, prepend=positions[:, :1]) / dt
     va_lo, va_hi = va.min(axis=(1, 2)), va.max(axis=(1, 2))
     vb_lo, vb_hi = vb.min(axis=1), vb.max(axis=1)
-    closing = np.maximum(
-        np.maximum(va_hi[:, None] - vb_lo[None, :], vb_hi[None, :] - va_lo[:, None]), 0.0
-    )
+    closing = np.maximum(np.maximum(va_hi[:, None] - vb_lo[None, :], vb_hi[None, :] - va_lo[:, None]), 0.0)
     # A pair in conflict at scale s has a gap below s gap_min or below s ttc_max times its closing.
     s = max(max_severity, 0.0)
     reach = (dims[own[use], 0][:, None] + dims[None, :, 0]) / 2 + s * np.maximum(gap_min, ttc_max * closing)

@@ -1,27 +1,45 @@
 """The conflict study: do the look-aheads warn of real conflicts in time, and how often falsely?
 
-Runs episodes of `rogue-highway-v0` with the online MNN and, at every step, raises conflict
-warnings twice from the same traffic: from the MNN look-aheads of the ready rogue vehicles and from
-constant-velocity paths of the same rogues (every other vehicle moves at constant velocity in
-both). What really happened is read off the same steps: near-misses of a rogue with its leader or
-follower (bumper gap below 1 m, or time to collision below 1.5 s) and crashes involving a rogue.
-Both warning systems are scored against those events by `roguesim.predictor.conflict_scoring`.
+Runs episodes of `rogue-highway-v0` with the online MNN (the sequence MNN `synthetic-seq` by
+default: its modes give each warning a probability) and, at every step, computes the predicted
+conflicts twice from the same traffic, both on the criterion the events are counted on
+(`roguesim.predictor.conflict_criterion`): from the MNN look-aheads of the ready rogue vehicles
+(each pair's risk, the probability of the modes in conflict) and from constant-velocity paths of
+the same rogues (each pair's severity: the scale of the thresholds at which it would warn). What
+really happened is read off the same steps: near-misses of a rogue with its leader or follower
+(bumper gap below 1 m, or time to collision below 1.5 s) and crashes involving a rogue. Both
+warning systems are scored by `roguesim.predictor.conflict_scoring` at their defaults (risk >=
+the threshold; CV at scale 1) and as curves: the MNN over the risk threshold, CV over the scale.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from roguesim.errors import RoguesimError
-from roguesim.predictor.conflict_scoring import following_conflicts, score_warnings
+from roguesim.predictor.conflict_criterion import DEFAULT_THRESHOLD
+from roguesim.predictor.conflict_scoring import (
+    at_budgets,
+    count_events,
+    following_conflicts,
+    reliability,
+    score_curve,
+    score_warnings,
+)
 
 # Episodes are scored on one time line, each this far after the previous one, so that no alarm or
 # event of one episode can run into the next (vehicle ids restart every episode).
 _EPISODE_SPACING_S = 1.0e5
 _ID_LIMIT = 2**31
+# The curves: risk thresholds of the MNN, TTC scales of constant velocity (both thresholds of the
+# criterion scaled: a warning when predicted gap < s * 1 m or TTC < s * 1.5 s).
+RISK_THRESHOLDS = tuple(round(0.05 * k, 2) for k in range(21))
+CV_SCALES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 2.0)
+BUDGETS = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)  # false alarms per minute
 
 
 @dataclass(frozen=True)
@@ -31,10 +49,13 @@ class StudySettings:
     episodes: int = 20
     seed: int = 0
     duration: float = 60.0  # simulated seconds per episode
-    weights: str | None = None  # None: the packaged default
+    weights: str | None = "synthetic-seq"  # the mode predictor; None: the packaged default
     margin: float = 1.0  # warning: predicted bumper gap below this [m]
     gap_min: float = 1.0  # real near-miss: bumper gap below this [m]
     ttc_max: float = 1.5  # real near-miss: time to collision below this [s]
+    threshold: float = DEFAULT_THRESHOLD  # risk at which the MNN warns (today's fields)
+    min_events: int = 60  # more episodes (up to 4x `episodes`) until this many events
+    bootstrap: int = 1000  # resamples of the events for recall's interval
 
     def check(self) -> None:
         """Refuse settings that make no sense, naming the field."""
@@ -48,37 +69,49 @@ class StudySettings:
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**31:
             raise RoguesimError(f"StudySettings.seed = {self.seed!r}: expected an integer in [0, 2**31)")
+        for name, high in (("min_events", 100_000), ("bootstrap", 100_000)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= high:
+                raise RoguesimError(f"StudySettings.{name} = {value!r}: expected an integer in [0, {high}]")
         for name, low, high in (
             ("duration", 1.0, 3600.0),
             ("margin", 0.0, 10.0),
             ("gap_min", 0.0, 10.0),
             ("ttc_max", 0.0, 10.0),
+            ("threshold", 0.0, 1.0),
         ):
             value = getattr(self, name)
-            if not isinstance(value, int | float) or not np.isfinite(value) or not low <= value <= high:
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, int | float)
+                or not np.isfinite(value)
+                or not low <= value <= high
+            ):
                 raise RoguesimError(
                     f"StudySettings.{name} = {value!r}: expected a number in [{low:g}, {high:g}]"
                 )
 
 
 class _Rows:
-    """Growing columns (time, a, b) of real conflicts or of warnings."""
+    """Growing columns (time, a, b, value) of real conflicts or of predicted ones (risk, severity)."""
 
     def __init__(self) -> None:
         self.t: list[np.ndarray] = []
         self.a: list[np.ndarray] = []
         self.b: list[np.ndarray] = []
+        self.v: list[np.ndarray] = []
 
-    def add(self, t: float, a: np.ndarray, b: np.ndarray) -> None:
+    def add(self, t: float, a: np.ndarray, b: np.ndarray, value: np.ndarray | None = None) -> None:
         if len(a):
             self.t.append(np.full(len(a), t))
             self.a.append(np.asarray(a, dtype=np.int64))
             self.b.append(np.asarray(b, dtype=np.int64))
+            self.v.append(np.zeros(len(a)) if value is None else np.asarray(value, dtype=np.float64))
 
-    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         if not self.t:
-            return np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64)
-        return np.concatenate(self.t), np.concatenate(self.a), np.concatenate(self.b)
+            return np.zeros(0), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        return tuple(np.concatenate(c) for c in (self.t, self.a, self.b, self.v))  # type: ignore[return-value]
 
 
 def _real_conflicts(snap, collisions: list[dict], settings: StudySettings) -> tuple[np.ndarray, np.ndarray]:
@@ -102,62 +135,58 @@ def _real_conflicts(snap, collisions: list[dict], settings: StudySettings) -> tu
 def run_conflict_study(settings: StudySettings, progress: Callable[[int, int], None] | None = None) -> dict:
     """Simulate, warn and score; the `roguesim conflicts --json` object.
 
-    `{"predictors": {"mnn": {...}, "cv": {...}}, "episodes", "minutes", "seed", "settings"}`; each
-    predictor's entry is `score_warnings`' (events, recall at 1 s and 2 s, false alarms per minute,
-    median lead), on the steps where the rogue's MNN look-ahead was ready.
+    `{"predictors": {"mnn": {...}, "cv": {...}}, "calibration", "episodes", "events", "minutes",
+    "seed", "settings"}`; each predictor's entry is `score_warnings`' (events, recall at 1 s and 2 s
+    with a bootstrap interval, false alarms per minute, median lead) at its default (the MNN at risk
+    >= `threshold`, CV at scale 1), on the steps where the rogue's MNN look-ahead was ready, plus
+    its `"curve"` (the sweep), `"sweep"` (what its threshold is) and `"at_budgets"` (best recall at
+    2 s within each false-alarm budget). `progress(done, planned)` after each episode.
     """
     settings.check()
-    from roguesim.envs import RogueHighwayEnv, traffic_snapshot
-    from roguesim.envs.conflict_warnings import conflict_warnings, constant_velocity_lookahead
-
     real, warn = _Rows(), {"mnn": _Rows(), "cv": _Rows()}
-    minutes = 0.0
-    for episode in range(settings.episodes):
-        env = RogueHighwayEnv(
-            config={
-                "ego_autopilot": True,
-                "terminate_on_ego_crash": False,
-                "duration": settings.duration,
-                "prediction": {"weights": settings.weights},
-                "conflict_margin": settings.margin,
-            }
-        )
-        try:
-            env.reset(seed=settings.seed + episode)
-            offset = episode * _EPISODE_SPACING_S
-            done = False
-            while not done:
-                _, _, terminated, truncated, info = env.step(None)
-                done = terminated or truncated
-                snap = traffic_snapshot(env)
-                if len(snap) and int(snap.vehicle_id.max()) >= _ID_LIMIT:
-                    raise RoguesimError(f"vehicle id {int(snap.vehicle_id.max())} too large to score")
-                t = offset + float(info["time"])
-                real.add(t, *_real_conflicts(snap, info["collisions"], settings))
-                p = info["predictions"]
-                mnn = env.conflicts  # the env's own warnings (info["conflicts"]), from the MNN look-aheads
-                warn["mnn"].add(t, mnn["rogue_ids"], mnn["other_ids"])
-                straight = constant_velocity_lookahead(snap, p["ids"], p["offsets"])
-                cv = conflict_warnings(snap, p["ids"], p["ready"], straight, p["offsets"], settings.margin)
-                warn["cv"].add(t, cv["rogue_ids"], cv["other_ids"])
-            minutes += float(env.unwrapped.time) / 60.0
-        finally:
-            env.close()
+    minutes, episode = 0.0, 0
+    limit = 4 * settings.episodes
+    while episode < settings.episodes or (
+        episode < limit and count_events(*real.arrays()[:3]) < settings.min_events
+    ):
+        minutes += _run_episode(settings, episode, real, warn)
+        episode += 1
         if progress is not None:
-            progress(episode + 1, settings.episodes)
-    real_t, real_a, real_b = real.arrays()
-    predictors = {}
+            progress(episode, max(settings.episodes, episode))
+    real_t, real_a, real_b, _ = real.arrays()
+    predictors: dict = {}
     for name, rows in warn.items():
-        warn_t, warn_a, warn_b = rows.arrays()
-        scored = score_warnings(real_t, real_a, real_b, warn_t, warn_a, warn_b, minutes=minutes)
-        # Times are sums of 0.05 s steps: round off their float dust for the report.
-        scored["false_alarms_per_min"] = round(scored["false_alarms_per_min"], 6)
-        if scored["median_lead_s"] is not None:
-            scored["median_lead_s"] = round(scored["median_lead_s"], 6)
-        predictors[name] = scored
+        warn_t, warn_a, warn_b, value = rows.arrays()
+        if name == "mnn":
+            at_default = value >= settings.threshold - 1e-9
+
+            def raised(t: float, value: np.ndarray = value) -> np.ndarray:
+                return value >= t - 1e-9
+
+            levels, sweep = RISK_THRESHOLDS, "risk"
+        else:
+            at_default = value < 1.0
+
+            def raised(t: float, value: np.ndarray = value) -> np.ndarray:
+                return value < t
+
+            levels, sweep = CV_SCALES, "ttc_scale"
+        keep = at_default & (value > 0 if name == "mnn" else True)
+        scored = score_warnings(
+            real_t, real_a, real_b, warn_t[keep], warn_a[keep], warn_b[keep], minutes=minutes,
+            bootstrap=settings.bootstrap,
+        )  # fmt: skip
+        curve = score_curve(real_t, real_a, real_b, warn_t, warn_a, warn_b, raised, np.array(levels), minutes)
+        # A risk threshold of 0 means any mode in conflict (never a pair without one).
+        predictors[name] = _rounded(
+            {**scored, "sweep": sweep, "curve": curve, "at_budgets": at_budgets(curve, BUDGETS)}
+        )
+    m_t, m_a, m_b, m_risk = warn["mnn"].arrays()
     return {
         "predictors": predictors,
-        "episodes": settings.episodes,
+        "calibration": _rounded(reliability(real_t, real_a, real_b, m_t, m_a, m_b, m_risk)),
+        "episodes": episode,
+        "events": count_events(real_t, real_a, real_b),
         "minutes": round(minutes, 6),
         "seed": settings.seed,
         "settings": {
@@ -166,25 +195,160 @@ def run_conflict_study(settings: StudySettings, progress: Callable[[int, int], N
             "margin": settings.margin,
             "gap_min": settings.gap_min,
             "ttc_max": settings.ttc_max,
+            "threshold": settings.threshold,
+            "min_events": settings.min_events,
+            "bootstrap": settings.bootstrap,
         },
     }
 
 
+def _run_episode(settings: StudySettings, episode: int, real: _Rows, warn: dict[str, _Rows]) -> float:
+    """Simulate one episode, adding its real conflicts and both systems' predicted ones; its minutes."""
+    from roguesim.envs import RogueHighwayEnv, traffic_snapshot
+    from roguesim.envs.conflict_warnings import bodies_of, constant_velocity_lookahead, step_risks
+
+    env = RogueHighwayEnv(
+        config={
+            "ego_autopilot": True,
+            "terminate_on_ego_crash": False,
+            "duration": settings.duration,
+            "prediction": {"weights": settings.weights},
+            # The env's own warnings are the MNN's rows at the threshold: computed here instead.
+            "conflict_margin": None,
+        }
+    )
+    try:
+        env.reset(seed=settings.seed + episode)
+        offset = episode * _EPISODE_SPACING_S
+        done = False
+        while not done:
+            _, _, terminated, truncated, info = env.step(None)
+            done = terminated or truncated
+            snap = traffic_snapshot(env)
+            if len(snap) and int(snap.vehicle_id.max()) >= _ID_LIMIT:
+                raise RoguesimError(f"vehicle id {int(snap.vehicle_id.max())} too large to score")
+            t = offset + float(info["time"])
+            real.add(t, *_real_conflicts(snap, info["collisions"], settings))
+            p = env.online_predictor.current
+            if not p.ready.any():
+                continue
+            bodies = bodies_of(snap)
+            mnn = step_risks(
+                bodies, p.ids, p.ready, p.positions, p.offsets, p.modes, p.mode_probs, gap_min=settings.margin
+            )
+            warn["mnn"].add(t, mnn["rogue_ids"], mnn["other_ids"], mnn["risk"])
+            straight = constant_velocity_lookahead(snap, p.ids, p.offsets)
+            cv = step_risks(
+                bodies,
+                p.ids,
+                p.ready,
+                straight,
+                p.offsets,
+                gap_min=settings.margin,
+                max_severity=max(CV_SCALES),
+            )
+            warn["cv"].add(t, cv["rogue_ids"], cv["other_ids"], cv["severity"])
+        return float(env.unwrapped.time) / 60.0
+    finally:
+        env.close()
+
+
+def _rounded(value: Any) -> Any:
+    """Floats rounded to 6 places throughout (times are sums of 0.05 s steps: float dust)."""
+    if isinstance(value, float):
+        return round(value, 6)
+    if isinstance(value, dict):
+        return {k: _rounded(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_rounded(v) for v in value]
+    return value
+
+
+def _pct(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.1f} %"
+
+
 def format_study(result: dict) -> str:
-    """The study as a small table: one row per predictor."""
+    """The study as tables: each predictor at its default, both curves, recall within false-alarm
+    budgets, and the MNN's calibration."""
     lines = [
-        f"{result['episodes']} episodes, {result['minutes']:.1f} simulated minutes, seed {result['seed']}",
-        f"{'predictor':<10} {'events':>6} {'recall@1s':>10} {'recall@2s':>10} {'false/min':>10} "
-        f"{'median lead':>12}",
+        f"{result['episodes']} episodes, {result['minutes']:.1f} simulated minutes, "
+        f"{result['events']} events, seed {result['seed']}, weights {result['settings']['weights']}",
+        f"{'predictor':<10} {'events':>6} {'recall@1s':>10} {'recall@2s':>10} {'95 % interval @2s':>18} "
+        f"{'false/min':>10} {'median lead':>12}",
     ]
     for name, r in result["predictors"].items():
-
-        def pct(value: float | None) -> str:
-            return "-" if value is None else f"{100 * value:.1f} %"
-
         lead = "-" if r["median_lead_s"] is None else f"{r['median_lead_s']:.2f} s"
+        ci = (r.get("recall_interval") or {}).get("2s")
+        interval = "-" if ci is None else f"{100 * ci[0]:.1f}-{100 * ci[1]:.1f} %"
         lines.append(
-            f"{name:<10} {r['events']:>6} {pct(r['recall']['1s']):>10} {pct(r['recall']['2s']):>10} "
-            f"{r['false_alarms_per_min']:>10.2f} {lead:>12}"
+            f"{name:<10} {r['events']:>6} {_pct(r['recall']['1s']):>10} {_pct(r['recall']['2s']):>10} "
+            f"{interval:>18} {r['false_alarms_per_min']:>10.2f} {lead:>12}"
         )
+    for name, r in result["predictors"].items():
+        lines += [
+            "",
+            f"{name} curve ({r['sweep']}):",
+            f"{r['sweep']:>10} {'recall@1s':>10} {'recall@2s':>10} {'false/min':>10}",
+        ]
+        for point in r["curve"]:
+            lines.append(
+                f"{point['threshold']:>10.2f} {_pct(point['recall']['1s']):>10} "
+                f"{_pct(point['recall']['2s']):>10} {point['false_alarms_per_min']:>10.2f}"
+            )
+    names = list(result["predictors"])
+    lines += [
+        "",
+        "best recall@2s within a false-alarm budget:",
+        f"{'false/min':>10} " + " ".join(f"{n:>8}" for n in names),
+    ]
+    for row in zip(*(result["predictors"][n]["at_budgets"] for n in names)):
+        lines.append(
+            f"{row[0]['false_alarms_per_min']:>10g} " + " ".join(f"{_pct(b['recall']):>8}" for b in row)
+        )
+    lines += [
+        "",
+        "calibration (MNN risk): bin, warnings, mean risk, share followed by a real conflict within 5 s",
+    ]
+    for b in result["calibration"]:
+        mean = "-" if b["mean_risk"] is None else f"{b['mean_risk']:.3f}"
+        share = "-" if b["followed"] is None else f"{b['followed']:.3f}"
+        lines.append(f"[{b['bin'][0]:.1f}, {b['bin'][1]:.1f}) {b['warnings']:>9} {mean:>8} {share:>8}")
     return "\n".join(lines)
+
+
+def plot_curves(result: dict, path: str) -> None:
+    """Recall at 2 s (and 1 s, dashed) against false alarms per minute, one line per predictor (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from roguesim.predictor.atomic_files import atomic_path
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    colours = {"mnn": "tab:green", "cv": "tab:blue"}
+    for name, r in result["predictors"].items():
+        fa = [p["false_alarms_per_min"] for p in r["curve"]]
+        for lead, style in (("2s", "-o"), ("1s", "--")):
+            rec = [np.nan if p["recall"][lead] is None else 100 * p["recall"][lead] for p in r["curve"]]
+            ax.plot(
+                fa,
+                rec,
+                style,
+                color=colours.get(name),
+                markersize=3,
+                label=f"{name}, {lead} lead ({r['sweep']})",
+            )
+    ax.set_xlabel("false alarms per simulated minute")
+    ax.set_ylabel("recall [%]")
+    ax.set_ylim(0, 100)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(
+        f"conflict warnings: {result['events']} events, {result['minutes']:.0f} min, seed {result['seed']}"
+    )
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=110)
+    plt.close(fig)

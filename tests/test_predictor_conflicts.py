@@ -1,19 +1,26 @@
-"""roguesim.predictor.conflicts and conflict_scoring: predicted conflicts and how warnings score."""
+"""roguesim.predictor.conflict_criterion and conflict_scoring: what a conflict is, its risk, and scoring."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from roguesim.predictor.conflict_scoring import following_conflicts, score_warnings
-from roguesim.predictor.conflicts import (
-    Conflicts,
-    boxes_overlap,
+from roguesim.predictor.conflict_criterion import (
     constant_velocity_paths,
-    first_conflicts,
-    first_conflicts_with_cv,
-    lookahead_conflicts,
-    path_headings,
+    gap_and_ttc,
+    in_conflict,
+    lookahead_risk,
+    path_conflicts,
+    severity,
+)
+from roguesim.predictor.conflict_scoring import (
+    at_budgets,
+    count_events,
+    following_conflicts,
+    recall_interval,
+    reliability,
+    score_curve,
+    score_warnings,
 )
 from roguesim.predictor.errors import PredictorError
 
@@ -21,73 +28,162 @@ CAR = np.array([[5.0, 2.0]])
 TIMES = np.arange(1, 101) * 0.05  # 5 s at 20 Hz
 
 
-def test_boxes_overlap_aligned_and_turned() -> None:
-    half = np.array([2.0, 1.0])
-    zero = np.zeros(2)
-    assert boxes_overlap(zero, 0.0, half, np.array([3.9, 0.0]), 0.0, half)
-    assert not boxes_overlap(zero, 0.0, half, np.array([4.1, 0.0]), 0.0, half)
-    # A car turned across the road: its 2 m half-length now reaches sideways.
-    assert boxes_overlap(zero, 0.0, half, np.array([0.0, 2.9]), np.pi / 2, half)
-    assert not boxes_overlap(zero, 0.0, half, np.array([0.0, 3.1]), np.pi / 2, half)
-    # Side by side on a diagonal: the axis-aligned bounds overlap, the bodies are 0.2 m apart.
-    beside = 2.2 * np.array([-np.sin(np.pi / 4), np.cos(np.pi / 4)])
-    assert not boxes_overlap(zero, np.pi / 4, half, beside, np.pi / 4, half)
-    assert boxes_overlap(zero, np.pi / 4, half, 0.9 * beside, np.pi / 4, half)
+def _cv(x: float, y: float, vx: float) -> tuple[np.ndarray, np.ndarray]:
+    """(path (1, N, 2), start (1, 2)) of a vehicle at (x, y) keeping vx."""
+    start = np.array([[x, y]])
+    return constant_velocity_paths(start, np.array([[vx, 0.0]]), TIMES), start
 
 
-def test_closing_on_a_standing_car_conflicts_when_the_gap_falls_below_the_margin() -> None:
-    a = constant_velocity_paths(np.array([[0.0, 0.0]]), np.array([[20.0, 0.0]]), TIMES)
-    b = constant_velocity_paths(np.array([[50.5, 0.0]]), np.zeros((1, 2)), TIMES)
-    found = first_conflicts(a, np.zeros(1), CAR, b, np.zeros(1), CAR, TIMES, margin=1.0)
-    # Bumper gap 45.5 m; below 1 m once 20 t > 44.5, i.e. first at t = 2.25 s on the 0.05 s grid.
-    assert len(found) == 1
-    assert found.a.tolist() == [0] and found.b.tolist() == [0]
-    assert found.time[0] == pytest.approx(2.25)
-    np.testing.assert_allclose(found.point[0], [(45.0 + 50.5) / 2, 0.0])
-    # Without a margin the bodies must touch: 20 t >= 45.5, first at t = 2.3 s.
-    touching = first_conflicts(a, np.zeros(1), CAR, b, np.zeros(1), CAR, TIMES, margin=0.0)
-    assert touching.time[0] == pytest.approx(2.3)
+def test_closing_on_a_standing_car_conflicts_once_the_time_to_collision_drops_below_1_5_s() -> None:
+    a, a0 = _cv(0.0, 0.0, 20.0)
+    b, b0 = _cv(50.5, 0.0, 0.0)
+    found = path_conflicts(a, a0, CAR, b, b0, CAR, TIMES)
+    # Gap 45.5 - 20 t closing at 20 m/s: TTC = 2.275 - t < 1.5 from t > 0.775 s; they meet at 2.275 s.
+    assert TIMES[found.first[0]] == pytest.approx(0.8)
+    assert found.severity[0] == -np.inf  # the bodies overlap later: below every scale
+    # The same from the other side (b is the follower when it is behind).
+    again = path_conflicts(b, b0, CAR, a, a0, CAR, TIMES)
+    assert again.first[0] == found.first[0]
 
 
-def test_neighbours_passing_in_the_next_lane_do_not_conflict() -> None:
-    a = constant_velocity_paths(np.array([[0.0, 0.0]]), np.array([[30.0, 0.0]]), TIMES)
-    b = constant_velocity_paths(np.array([[20.0, 4.0]]), np.array([[20.0, 0.0]]), TIMES)
-    assert len(first_conflicts(a, np.zeros(1), CAR, b, np.zeros(1), CAR, TIMES)) == 0
-
-
-def test_a_cut_in_is_found_at_its_first_overlap_and_self_pairs_can_be_excluded() -> None:
-    # A rogue 0.5 m (bumper to bumper) behind, one lane over, moves into the lane of b at 2 m/s;
-    # both drive at 25 m/s.
-    rogue = np.array([[-5.5, 4.0]]) + np.stack([25.0 * TIMES, -2.0 * TIMES], axis=1)[None]
-    b = constant_velocity_paths(np.array([[0.0, 0.0]]), np.array([[25.0, 0.0]]), TIMES)
-    heads = path_headings(rogue, np.array([[-5.5, 4.0]]), np.zeros(1))
-    found = first_conflicts(rogue, heads, CAR, b, np.zeros(1), CAR, TIMES, margin=1.0)
-    assert len(found) == 1 and 0.5 < found.time[0] < 2.0
-    both = np.concatenate([rogue, b])
-    dims = np.concatenate([CAR, CAR])
-    same = first_conflicts(
-        both, np.zeros(2), dims, both, np.zeros(2), dims, TIMES, exclude=np.eye(2, dtype=bool)
+def test_the_next_lane_and_a_steady_gap_are_no_conflict() -> None:
+    a, a0 = _cv(0.0, 0.0, 20.0)
+    beside, s0 = _cv(0.0, 4.0, 10.0)  # passes right through a's x, one lane over
+    steady, t0 = _cv(10.0, 0.0, 20.0)  # 5 m ahead at the same speed
+    close, c0 = _cv(5.5, 0.0, 20.0)  # 0.5 m ahead at the same speed
+    found = path_conflicts(
+        np.concatenate([a, a, a]),
+        np.concatenate([a0, a0, a0]),
+        np.repeat(CAR, 3, axis=0),
+        np.concatenate([beside, steady, close]),
+        np.concatenate([s0, t0, c0]),
+        np.repeat(CAR, 3, axis=0),
+        TIMES,
     )
-    assert sorted(zip(same.a.tolist(), same.b.tolist())) == [(0, 1), (1, 0)]
+    assert found.first.tolist() == [-1, -1, 0]
+    assert found.severity[0] == np.inf  # never in one lane
+    assert found.severity[1] == pytest.approx(5.0)  # a 5 m gap is 5x the 1 m threshold
+    assert found.severity[2] == pytest.approx(0.5)
 
 
-def test_path_headings_follow_the_path_and_hold_while_standing() -> None:
-    paths = np.array([[[1.0, 0.0], [1.0, 1.0], [1.0, 1.0]]])
-    heads = path_headings(paths, np.zeros((1, 2)), np.array([0.3]))
-    np.testing.assert_allclose(heads, [[0.0, np.pi / 2, np.pi / 2]])
-    standing = path_headings(np.zeros((1, 3, 2)), np.zeros((1, 2)), np.array([0.3]))
-    np.testing.assert_allclose(standing, 0.3)
+def test_severity_below_one_is_exactly_a_conflict_and_scales_both_thresholds() -> None:
+    rng = np.random.default_rng(0)
+    gap = rng.uniform(-2, 20, 10_000)
+    ttc = np.where(rng.random(10_000) < 0.3, np.inf, rng.uniform(0, 6, 10_000))
+    s = severity(gap, ttc)
+    np.testing.assert_array_equal(s < 1, in_conflict(gap, ttc))
+    np.testing.assert_array_equal(s < 2, in_conflict(gap, ttc, gap_min=2.0, ttc_max=3.0))
 
 
-def test_bad_shapes_name_the_input() -> None:
-    with pytest.raises(PredictorError, match="b_dims has shape"):
-        first_conflicts(
-            np.zeros((1, 3, 2)), np.zeros(1), CAR, np.zeros((2, 3, 2)), np.zeros(2), CAR, TIMES[:3]
-        )
-    with pytest.raises(PredictorError, match="non-finite"):
-        first_conflicts(
-            np.full((1, 3, 2), np.nan), np.zeros(1), CAR, np.zeros((1, 3, 2)), np.zeros(1), CAR, TIMES[:3]
-        )
+def test_the_scorer_and_the_warnings_share_one_definition() -> None:
+    """Real followers in conflict (following_conflicts on the same-lane leader) are exactly the pairs
+    whose constant-velocity paths conflict at once (path_conflicts an instant ahead)."""
+    rng = np.random.default_rng(3)
+    n = 400
+    x = rng.uniform(0, 2000, n)
+    speed = rng.uniform(10, 35, n)
+    length = rng.uniform(4, 12, n)
+    lane = rng.integers(0, 4, n)
+    order = np.lexsort((x, lane))
+    leader = np.full(n, -1)
+    same = lane[order][1:] == lane[order][:-1]
+    leader[order[:-1][same]] = order[1:][same]
+    f, lead, _ = following_conflicts(x, speed, length, leader)
+    real = set(zip(f.tolist(), lead.tolist()))
+    fol = np.flatnonzero(leader >= 0)
+    times = np.array([1e-9])
+    pos = np.stack([x, lane * 4.0], axis=1)
+    paths = constant_velocity_paths(pos, np.stack([speed, np.zeros(n)], axis=1), times)
+    dims = np.stack([length, np.full(n, 2.0)], axis=1)
+    found = path_conflicts(
+        paths[fol], pos[fol], dims[fol], paths[leader[fol]], pos[leader[fol]], dims[leader[fol]], times
+    )
+    predicted = {(int(a), int(leader[a])) for a in fol[found.first == 0]}
+    assert len(real) > 10 and predicted == real
+
+
+def _two_modes(brake_prob: float) -> tuple[np.ndarray, ...]:
+    """A rogue 30 m (bumper to bumper) behind a car at 20 m/s: one mode keeps 30 m/s, the other
+    brakes gently and never comes within 26 m (its TTC stays above 2.6 s)."""
+    rogue0 = np.array([0.0, 0.0])
+    keep = rogue0 + np.array([30.0, 0.0]) * TIMES[:, None]
+    brake = rogue0 + np.stack([30 * TIMES - 2.0 * TIMES**2, np.zeros_like(TIMES)], axis=1)
+    brake[:, 0] = np.minimum(brake[:, 0], 20.0 * TIMES + 4.0)
+    modes = np.stack([keep, brake])[None]  # (1, 2, N, 2)
+    probs = np.array([[1 - brake_prob, brake_prob]])
+    positions = np.array([[0.0, 0.0], [35.0, 0.0]])
+    velocities = np.array([[30.0, 0.0], [20.0, 0.0]])
+    dims = np.array([[5.0, 2.0], [5.0, 2.0]])
+    mean = (probs[0, :, None, None] * modes[0]).sum(axis=0)[None]
+    return modes, probs, mean, np.array([0]), positions, velocities, dims
+
+
+def test_risk_is_the_probability_of_the_modes_in_conflict() -> None:
+    modes, probs, mean, own, pos, vel, dims = _two_modes(0.4)
+    r = lookahead_risk(modes, probs, mean, own, pos, vel, dims, TIMES)
+    assert r.a.tolist() == [0] and r.b.tolist() == [1]
+    assert r.risk[0] == pytest.approx(0.6)  # only the mode that keeps its speed conflicts
+    # A 30 m gap closing at 10 m/s: TTC 3 - t below 1.5 s from t > 1.5 s.
+    assert r.time[0] == pytest.approx(1.55)
+    np.testing.assert_allclose(r.point[0], (modes[0, 0, 30] + pos[1] + vel[1] * TIMES[30]) / 2)
+    # A point predictor on the safe mode alone: no pair below severity 1; kept when asked up to 3.
+    safe = modes[:, 1:]
+    assert len(lookahead_risk(safe, np.ones((1, 1)), safe[:, 0], own, pos, vel, dims, TIMES)) == 0
+    wide = lookahead_risk(safe, np.ones((1, 1)), safe[:, 0], own, pos, vel, dims, TIMES, max_severity=3.0)
+    assert wide.risk.tolist() == [0.0] and np.isinf(wide.time[0]) and 1 <= wide.severity[0] < 3
+
+
+def _busy_scene(seed: int) -> tuple:
+    """Random traffic on 4 lanes: 100 vehicles, 20 of them with 6 wandering modes each."""
+    rng = np.random.default_rng(seed)
+    m, n, K = 100, 20, 6
+    pos = np.stack([rng.uniform(0, 800, m), rng.integers(0, 4, m) * 4.0 + rng.normal(0, 0.5, m)], axis=1)
+    vel = np.stack([rng.uniform(15, 35, m), rng.normal(0, 0.3, m)], axis=1)
+    dims = np.stack([rng.uniform(4, 16, m), rng.uniform(1.8, 2.6, m)], axis=1)
+    own = rng.choice(m, n, replace=False)
+    own[:2] = -1  # not ready
+    rows = np.maximum(own, 0)
+    accel = rng.normal(0, 2.0, (n, K, 1, 2)) * np.array([1.0, 0.2])
+    modes = (
+        constant_velocity_paths(pos[rows], vel[rows], TIMES)[:, None]
+        + accel * TIMES[None, None, :, None] ** 2
+    )
+    probs = rng.dirichlet(np.ones(K), n)
+    mean = np.einsum("nk,nkts->nts", probs, modes)
+    return modes, probs, mean, own, pos, vel, dims
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("max_severity", [1.0, 0.5, 2.0])
+def test_compiled_risk_equals_the_numpy_reference_bit_for_bit(seed: int, max_severity: float) -> None:
+    scene = _busy_scene(seed)
+    fast = lookahead_risk(*scene, TIMES, max_severity=max_severity)
+    ref = lookahead_risk(*scene, TIMES, max_severity=max_severity, backend="numpy")
+    for name in ("a", "b", "risk", "time", "point", "severity"):
+        x, y = getattr(fast, name), getattr(ref, name)
+        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), name
+    assert len(ref) > 0
+    assert np.all((ref.risk >= 0) & (ref.risk <= 1 + 1e-12)) and np.all(ref.severity < max_severity)
+    assert not np.any(np.isin(ref.a, [0, 1]))  # the two rows without a vehicle never warn
+
+
+def test_lookahead_risk_refuses_bad_inputs_in_one_line() -> None:
+    modes, probs, mean, own, pos, vel, dims = _busy_scene(0)
+    bad = pos.copy()
+    bad[3, 0] = np.nan
+    cases = [
+        ((modes, probs[:, :3], mean, own, pos, vel, dims, TIMES), "mode_probs"),
+        ((modes, probs, mean, own, bad, vel, dims, TIMES), "positions hold a non-finite value"),
+        ((modes, probs, mean, own, pos, vel, dims, TIMES[::-1]), "times must be positive and increasing"),
+        ((modes, probs, mean, np.full(20, 100), pos, vel, dims, TIMES), "own names row 100 of 100"),
+    ]
+    for args, message in cases:
+        with pytest.raises(PredictorError, match=message) as err:
+            lookahead_risk(*args)
+        assert "\n" not in str(err.value)
+    with pytest.raises(PredictorError, match="backend = 'gpu'"):
+        lookahead_risk(modes, probs, mean, own, pos, vel, dims, TIMES, backend="gpu")
+    assert len(lookahead_risk(modes, probs, mean, np.full(20, -1), pos, vel, dims, TIMES)) == 0
 
 
 def test_following_conflicts_by_gap_and_time_to_collision() -> None:
@@ -99,129 +195,67 @@ def test_following_conflicts_by_gap_and_time_to_collision() -> None:
     # Row 0: gap 5 m closing at 10 m/s, TTC 0.5 s. Row 2: gap 0.5 m at equal speeds.
     assert f.tolist() == [0, 2] and lead.tolist() == [1, 3]
     assert ttc[0] == pytest.approx(0.5) and np.isinf(ttc[1])
+    gap, ttc = gap_and_ttc(x[:1], length[:1], speed[:1], x[1:2], length[1:2], speed[1:2])
+    assert gap.tolist() == [5.0] and ttc.tolist() == [0.5]
+
+
+REAL_T = np.array([10.0, 10.05, 30.0])
+REAL_A, REAL_B = np.array([1, 1, 5]), np.array([2, 2, 6])
 
 
 def test_score_warnings_recall_lead_and_false_alarms() -> None:
-    real_t = np.array([10.0, 10.05, 30.0])
-    real_a, real_b = np.array([1, 1, 5]), np.array([2, 2, 6])
     warn_t = np.concatenate([np.arange(7.5, 10.01, 0.05), [20.0], [29.5]])
     warn_a = np.concatenate([np.full(51, 2), [3], [6]])
     warn_b = np.concatenate([np.full(51, 1), [4], [5]])
-    out = score_warnings(real_t, real_a, real_b, warn_t, warn_a, warn_b, minutes=1.0)
-    assert out["events"] == 2
+    out = score_warnings(REAL_T, REAL_A, REAL_B, warn_t, warn_a, warn_b, minutes=1.0, bootstrap=200)
+    assert out["events"] == 2 == count_events(REAL_T, REAL_A, REAL_B)
     assert out["recall"] == {"1s": 0.5, "2s": 0.5}
     assert out["median_lead_s"] == pytest.approx((2.5 + 0.5) / 2)
     assert out["false_alarms_per_min"] == 1.0  # the (3, 4) warning at 20 s
     assert out["alarms"] == 3
-    none = score_warnings(real_t, real_a, real_b, np.zeros(0), np.zeros(0), np.zeros(0), minutes=2.0)
+    low, high = out["recall_interval"]["2s"]
+    assert 0.0 <= low <= 0.5 <= high <= 1.0 and low < high  # 2 events: a wide interval
+    none = score_warnings(REAL_T, REAL_A, REAL_B, np.zeros(0), np.zeros(0), np.zeros(0), minutes=2.0)
     assert none["recall"] == {"1s": 0.0, "2s": 0.0} and none["median_lead_s"] is None
-    assert none["false_alarms_per_min"] == 0.0
+    assert none["false_alarms_per_min"] == 0.0 and "recall_interval" not in none
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", range(8))
-def test_compiled_loop_agrees_with_the_reference_on_busy_random_scenes(seed: int) -> None:
-    rng = np.random.default_rng(seed)
-    m = 101
-    pos = np.stack([rng.uniform(0, 500, m), rng.integers(0, 4, m) * 4.0 + rng.normal(0, 0.5, m)], axis=1)
-    vel = np.stack([rng.uniform(15, 35, m), rng.normal(0, 0.5, m)], axis=1)
-    dims = np.stack([rng.uniform(4, 16, m), rng.uniform(1.8, 2.6, m)], axis=1)
-    heads = rng.normal(0, 0.05, m)
-    others = constant_velocity_paths(pos, vel, TIMES)
-    rogues = rng.choice(m, 20, replace=False)
-    looks = others[rogues] + np.cumsum(rng.normal(0, 0.5, (20, 100, 2)), axis=1) * 0.1
-    exclude = rogues[:, None] == np.arange(m)[None]
-    heads_a = path_headings(looks, pos[rogues], heads[rogues])
-    args = (looks, heads_a, dims[rogues], others, heads, dims, TIMES)
-    ref = first_conflicts(*args, exclude=exclude)
-    assert len(ref) > 0
-    assert not np.any(exclude[ref.a, ref.b])
-    # Against vehicles at constant velocity, without building their paths: the same answers.
-    cv = first_conflicts_with_cv(looks, heads_a, dims[rogues], pos, vel, heads, dims, TIMES, exclude=exclude)
-    assert cv.a.size == ref.a.size
-    same = first_conflicts_with_cv(
-        looks, heads_a, dims[rogues], pos, vel, heads, dims, TIMES, exclude=exclude, backend="numpy"
+def test_recall_interval_narrows_with_more_events() -> None:
+    rng = np.random.default_rng(1)
+    few = np.where(rng.random(20) < 0.6, 3.0, np.nan)
+    many = np.where(rng.random(2000) < 0.6, 3.0, np.nan)
+    a, b = recall_interval(few, 2.0), recall_interval(many, 2.0)
+    assert a is not None and b is not None
+    assert b[1] - b[0] < (a[1] - a[0]) / 4
+    assert b[0] < np.mean(~np.isnan(many)) < b[1]
+    assert recall_interval(np.zeros(0), 2.0) is None
+
+
+def test_score_curve_and_budgets() -> None:
+    # Warnings of the pair (1, 2) 2.5 s and 0.5 s before its event with risks 0.2 and 0.9, and a
+    # false one of (3, 4) with risk 0.5.
+    warn_t = np.array([7.5, 9.5, 20.0])
+    warn_a, warn_b = np.array([1, 1, 3]), np.array([2, 2, 4])
+    risk = np.array([0.2, 0.9, 0.5])
+    curve = score_curve(
+        REAL_T, REAL_A, REAL_B, warn_t, warn_a, warn_b, lambda t: risk >= t, np.array([0.1, 0.6, 0.95]), 1.0
     )
-    np.testing.assert_array_equal(same.time, ref.time)
-    np.testing.assert_array_equal(cv.a, ref.a)
-    np.testing.assert_array_equal(cv.b, ref.b)
-    np.testing.assert_array_equal(cv.time, ref.time)
-    np.testing.assert_allclose(cv.point, ref.point)
+    assert [p["recall"]["2s"] for p in curve] == [0.5, 0.0, 0.0]
+    assert [p["recall"]["1s"] for p in curve] == [0.5, 0.0, 0.0]  # 0.5 s is below a 1 s lead
+    assert [p["false_alarms_per_min"] for p in curve] == [1.0, 0.0, 0.0]
+    best = at_budgets(curve, (0.0, 1.0))
+    assert best[0]["recall"] == 0.0 and best[0]["threshold"] == 0.6  # the lowest false alarms wins a tie
+    assert best[1]["recall"] == 0.5 and best[1]["threshold"] == 0.1
+    assert at_budgets([], (5.0,))[0]["recall"] is None
 
 
-def _live_scene(rng: np.random.Generator, m: int, n: int, K: int) -> tuple:
-    """A random scene for lookahead_conflicts: lanes, speeds, turned and standing vehicles, look-aheads
-    that wander off constant velocity or stand still, rows not on the road (own -1) or not used."""
-    times = np.arange(1, K + 1) * 0.05
-    pos = np.stack([rng.uniform(0, 300, m), rng.integers(0, 4, m) * 4.0 + rng.normal(0, 0.5, m)], axis=1)
-    speed = rng.uniform(-2, 35, m) * (rng.random(m) > 0.15)
-    heads = rng.normal(0, 0.1, m) + rng.choice([0.0, 0.0, 0.0, np.pi / 2, np.pi], m)
-    vel = np.stack([speed * np.cos(heads), speed * np.sin(heads)], axis=1)
-    dims = np.stack([rng.uniform(3, 16, m), rng.uniform(1.6, 2.6, m)], axis=1)
-    n = min(n, m)
-    own = rng.choice(m, n, replace=False)
-    own[rng.random(n) < 0.15] = -1
-    use = rng.random(n) < 0.9
-    start = pos[np.maximum(own, 0)]
-    looks = constant_velocity_paths(start, vel[np.maximum(own, 0)], times)
-    looks += np.cumsum(rng.normal(0, 0.4, (n, K, 2)), axis=1) * rng.choice([0.0, 0.1, 1.0], (n, 1, 1))
-    stand = rng.random(n) < 0.2  # barely moving: headings held, steps around min_step
-    looks[stand] = start[stand][:, None] + np.cumsum(
-        rng.choice([0.0, 0.049, 0.05, 0.051], (stand.sum(), K, 1)), 1
-    )
-    return looks, use, own, pos, vel, heads, dims, times
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", range(6))
-def test_lookahead_conflicts_compiled_equals_the_references_bit_for_bit(seed: int) -> None:
-    """The live search == path_headings + first_conflicts_with_cv, NumPy reference and compiled loop
-    alike, to the bit (pairs, times, places), with or without a margin."""
-    rng = np.random.default_rng(seed)
-    hits = 0
-    for _ in range(12):
-        scene = _live_scene(
-            rng, int(rng.integers(2, 120)), int(rng.integers(1, 21)), int(rng.choice([1, 7, 100]))
-        )
-        looks, use, own, pos, vel, heads, dims, times = scene
-        margin = float(rng.choice([0.0, 1.0, 4.0]))
-        fast = lookahead_conflicts(*scene, margin=margin)
-        ref = lookahead_conflicts(*scene, margin=margin, backend="numpy")
-        sel = np.flatnonzero(use & (own >= 0))
-        if sel.size == 0:  # nothing to test (the reference loop refuses empty inputs)
-            assert len(fast) == 0 and len(ref) == 0
-            continue
-        rows = own[sel]
-        loop = first_conflicts_with_cv(
-            looks[sel],
-            path_headings(looks[sel], pos[rows], heads[rows]),
-            dims[rows],
-            pos,
-            vel,
-            heads,
-            dims,
-            times,
-            margin,
-            exclude=rows[:, None] == np.arange(len(pos))[None],
-        )
-        for other in (ref, Conflicts(sel[loop.a], loop.b, loop.time, loop.point)):
-            assert np.array_equal(fast.a, other.a) and np.array_equal(fast.b, other.b)
-            assert (
-                fast.time.tobytes() == other.time.tobytes() and fast.point.tobytes() == other.point.tobytes()
-            )
-        assert not np.any(own[fast.a] == fast.b)
-        hits += len(fast)
-    assert hits > 0
-
-
-def test_lookahead_conflicts_refuses_bad_inputs() -> None:
-    looks, use, own, pos, vel, heads, dims, times = _live_scene(np.random.default_rng(0), 10, 3, 5)
-    bad = pos.copy()
-    bad[4, 0] = np.inf
-    with pytest.raises(PredictorError, match="non-finite"):
-        lookahead_conflicts(looks, use, own, bad, vel, heads, dims, times)
-    with pytest.raises(PredictorError, match="beyond"):
-        lookahead_conflicts(looks, use, np.array([0, 1, 10]), pos, vel, heads, dims, times)
-    with pytest.raises(PredictorError, match="points for"):
-        lookahead_conflicts(looks, use, own, pos, vel, heads, dims, times[:4])
-    assert len(lookahead_conflicts(looks, np.zeros(3, bool), own, pos, vel, heads, dims, times)) == 0
+def test_reliability_bins_risks_and_counts_the_warnings_followed_by_a_conflict() -> None:
+    warn_t = np.array([4.0, 9.0, 9.5, 20.0, 28.0])
+    warn_a, warn_b = np.array([1, 2, 1, 3, 5]), np.array([2, 1, 2, 4, 6])
+    risk = np.array([0.05, 0.95, 1.0, 0.97, 0.55])
+    table = reliability(REAL_T, REAL_A, REAL_B, warn_t, warn_a, warn_b, risk)
+    assert [b["warnings"] for b in table] == [1, 0, 0, 0, 0, 1, 0, 0, 0, 3]
+    assert table[0]["followed"] == 0.0  # 4.0 s: its conflict at 10 s is more than 5 s later
+    assert table[5]["followed"] == 1.0 and table[5]["mean_risk"] == pytest.approx(0.55)
+    assert table[9]["followed"] == pytest.approx(2 / 3) and table[9]["mean_risk"] == pytest.approx((0.95 + 1.0 + 0.97) / 3)
+    assert table[1]["mean_risk"] is None and table[9]["bin"] == [0.9, 1.0]
