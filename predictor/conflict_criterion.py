@@ -29,9 +29,9 @@ from roguesim.predictor.kernel_cache import numba_cache_dir
 GAP_MIN = 1.0  # [m] bumper-to-bumper gap below which a pair is in conflict
 TTC_MAX = 1.5  # [s] time to collision below which a pair is in conflict
 LATERAL = 2.0  # [m] lateral distance below which two predicted vehicles share a lane (half a lane)
-# Risk at which a warning is raised by default (the env's "conflict_threshold"); chosen on the
-# sequence MNN's recall / false-alarm curve (docs/conflicts.md).
-DEFAULT_THRESHOLD = 0.3
+# Risk at which a warning is raised by default (the env's "conflict_threshold"): the lowest on the
+# sequence MNN's recall / false-alarm curve within 30 false alarms a minute (docs/conflicts.md).
+DEFAULT_THRESHOLD = 0.45
 
 
 def gap_and_ttc(
@@ -203,16 +203,18 @@ def lookahead_risk(
         raise PredictorError(f"lookahead_risk: own names row {own.max()} of {m} vehicles")
     if backend not in ("numba", "numpy"):
         raise PredictorError(f"lookahead_risk: backend = {backend!r}, expected 'numba' or 'numpy'")
-    if N and np.any(np.diff(np.concatenate([[0.0], times])) <= 0):
+    dt = np.diff(times, prepend=0.0)
+    if N and not dt.min() > 0:
         raise PredictorError("lookahead_risk: times must be positive and increasing")
-    for name, value in (
-        ("modes", modes),
-        ("paths", paths),
-        ("positions", positions),
-        ("velocities", velocities),
-    ):
-        if not np.all(np.isfinite(value)):
-            raise PredictorError(f"lookahead_risk: {name} hold a non-finite value")
+    if backend == "numpy":  # the compiled pass checks as it goes
+        for name, value in (
+            ("modes", modes),
+            ("paths", paths),
+            ("positions", positions),
+            ("velocities", velocities),
+        ):
+            if not np.all(np.isfinite(value)):
+                raise PredictorError(f"lookahead_risk: {name} hold a non-finite value")
     path_of = np.full(m, -1, np.int64)
     mine = np.flatnonzero(own >= 0)
     path_of[own[mine]] = mine
@@ -222,7 +224,7 @@ def lookahead_risk(
     else:
         pairs = _risk_pairs_numba if backend == "numba" else _risk_pairs_numpy
         ia, ib, sev, first = pairs(
-            modes, paths, own, path_of, positions, velocities, dims, times,
+            modes, paths, own, path_of, positions, velocities, dims, times, dt,
             gap_min, ttc_max, lateral, max_severity,
         )  # fmt: skip
     c = ia.size
@@ -267,6 +269,7 @@ def _risk_pairs_numpy(
     velocities: np.ndarray,
     dims: np.ndarray,
     times: np.ndarray,
+    dt: np.ndarray,
     gap_min: float,
     ttc_max: float,
     lateral: float,
@@ -303,24 +306,27 @@ def _risk_pairs_numba(
     velocities: np.ndarray,
     dims: np.ndarray,
     times: np.ndarray,
+    dt: np.ndarray,
     gap_min: float,
     ttc_max: float,
     lateral: float,
     max_severity: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """`_risk_pairs_numpy` in one compiled pass (the others placed as it goes)."""
-    n, K, N = modes.shape[:3]
+    n, K = modes.shape[:2]
     m = len(positions)
-    dt = np.diff(np.concatenate([[0.0], times]))
     out_i = np.empty((n * m, 2), np.int64)
     out_sev = np.empty((n * m, K))
     out_first = np.empty((n * m, K), np.int64)
     count = _compiled_risk()(
         np.ascontiguousarray(modes), np.ascontiguousarray(paths), own, path_of, positions, velocities,
-        np.ascontiguousarray(dims), times, dt, float(gap_min), float(ttc_max), float(lateral),
-        float(max_severity), out_i, out_sev, out_first,
+        dims, times, dt, float(gap_min), float(ttc_max), float(lateral), float(max_severity),
+        out_i, out_sev, out_first,
     )  # fmt: skip
-    return out_i[:count, 0].copy(), out_i[:count, 1].copy(), out_sev[:count].copy(), out_first[:count].copy()
+    if count < 0:
+        what = ("modes", "paths", "positions", "velocities")[-count - 1]
+        raise PredictorError(f"lookahead_risk: {what} hold a non-finite value")
+    return out_i[:count, 0], out_i[:count, 1], out_sev[:count], out_first[:count]
 
 
 @functools.cache
@@ -339,10 +345,22 @@ def _risk_kernel(  # noqa: C901  (a numba kernel: one fused loop, held equal to 
     """`_candidates` and `path_conflicts` of every mode of every candidate pair as loops, the others
     placed as `other_paths` places them; writes the pairs to out_i, each mode's severity and first
     conflict to out_sev and out_first, returns the number of pairs (in (look-ahead, vehicle) row
-    order, as np.nonzero gives them)."""
+    order, as np.nonzero gives them), or -1 .. -4 if modes, paths, positions or velocities hold a
+    non-finite value."""
     n, K, N = modes.shape[0], modes.shape[1], modes.shape[2]
     m = pos.shape[0]
     inf = math.inf
+    for j in range(m):
+        if not (math.isfinite(pos[j, 0]) and math.isfinite(pos[j, 1])):
+            return -3
+        if not (math.isfinite(vel[j, 0]) and math.isfinite(vel[j, 1])):
+            return -4
+    for v in modes.ravel():
+        if not math.isfinite(v):
+            return -1
+    for v in paths.ravel():
+        if not math.isfinite(v):
+            return -2
     # Every vehicle's path, ranges of x, y and x speed over it (current position included).
     bx_all = np.empty((m, N))
     by_all = np.empty((m, N))

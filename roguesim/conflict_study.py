@@ -5,11 +5,12 @@ default: its modes give each warning a probability) and, at every step, computes
 conflicts twice from the same traffic, both on the criterion the events are counted on
 (`roguesim.predictor.conflict_criterion`): from the MNN look-aheads of the ready rogue vehicles
 (each pair's risk, the probability of the modes in conflict) and from constant-velocity paths of
-the same rogues (each pair's severity: the scale of the thresholds at which it would warn). What
+the same rogues (each pair's predicted time to conflict). What
 really happened is read off the same steps: near-misses of a rogue with its leader or follower
 (bumper gap below 1 m, or time to collision below 1.5 s) and crashes involving a rogue. Both
 warning systems are scored by `roguesim.predictor.conflict_scoring` at their defaults (risk >=
-the threshold; CV at scale 1) and as curves: the MNN over the risk threshold, CV over the scale.
+the threshold; CV within the horizon) and as curves: the MNN over the risk threshold, CV over the
+time to conflict at which it warns.
 """
 
 from __future__ import annotations
@@ -35,10 +36,12 @@ from roguesim.predictor.conflict_scoring import (
 # event of one episode can run into the next (vehicle ids restart every episode).
 _EPISODE_SPACING_S = 1.0e5
 _ID_LIMIT = 2**31
-# The curves: risk thresholds of the MNN, TTC scales of constant velocity (both thresholds of the
-# criterion scaled: a warning when predicted gap < s * 1 m or TTC < s * 1.5 s).
+# The curves: risk thresholds of the MNN; for constant velocity, how soon a predicted conflict must
+# be to warn (its time to conflict at most T [s]). A constant-velocity pair's predicted TTC falls a
+# second per second, so that is a warning at a current TTC below 1.5 s + T: a sweep over the TTC
+# at which it warns (T = 5, the whole horizon, is its default).
 RISK_THRESHOLDS = tuple(round(0.05 * k, 2) for k in range(21))
-CV_SCALES = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.25, 1.5, 2.0)
+CV_TIMES = tuple(round(0.25 * k, 2) for k in range(21))
 BUDGETS = (5.0, 10.0, 15.0, 20.0, 25.0, 30.0)  # false alarms per minute
 
 
@@ -93,7 +96,7 @@ class StudySettings:
 
 
 class _Rows:
-    """Growing columns (time, a, b, value) of real conflicts or of predicted ones (risk, severity)."""
+    """Growing columns (time, a, b, value) of real conflicts or of predicted ones (risk, time)."""
 
     def __init__(self) -> None:
         self.t: list[np.ndarray] = []
@@ -138,8 +141,8 @@ def run_conflict_study(settings: StudySettings, progress: Callable[[int, int], N
     `{"predictors": {"mnn": {...}, "cv": {...}}, "calibration", "episodes", "events", "minutes",
     "seed", "settings"}`; each predictor's entry is `score_warnings`' (events, recall at 1 s and 2 s
     with a bootstrap interval, false alarms per minute, median lead) at its default (the MNN at risk
-    >= `threshold`, CV at scale 1), on the steps where the rogue's MNN look-ahead was ready, plus
-    its `"curve"` (the sweep), `"sweep"` (what its threshold is) and `"at_budgets"` (best recall at
+    >= `threshold`, CV at any predicted conflict within the horizon), on the steps where the
+    rogue's MNN look-ahead was ready, plus its `"curve"` (the sweep), `"sweep"` (what its threshold is) and `"at_budgets"` (best recall at
     2 s within each false-alarm budget). `progress(done, planned)` after each episode.
     """
     settings.check()
@@ -165,12 +168,12 @@ def run_conflict_study(settings: StudySettings, progress: Callable[[int, int], N
 
             levels, sweep = RISK_THRESHOLDS, "risk"
         else:
-            at_default = value < 1.0
+            at_default = np.isfinite(value)
 
             def raised(t: float, value: np.ndarray = value) -> np.ndarray:
-                return value < t
+                return value <= t + 1e-9
 
-            levels, sweep = CV_SCALES, "ttc_scale"
+            levels, sweep = CV_TIMES, "time_to_conflict"
         keep = at_default & (value > 0 if name == "mnn" else True)
         scored = score_warnings(
             real_t, real_a, real_b, warn_t[keep], warn_a[keep], warn_b[keep], minutes=minutes,
@@ -238,16 +241,8 @@ def _run_episode(settings: StudySettings, episode: int, real: _Rows, warn: dict[
             )
             warn["mnn"].add(t, mnn["rogue_ids"], mnn["other_ids"], mnn["risk"])
             straight = constant_velocity_lookahead(snap, p.ids, p.offsets)
-            cv = step_risks(
-                bodies,
-                p.ids,
-                p.ready,
-                straight,
-                p.offsets,
-                gap_min=settings.margin,
-                max_severity=max(CV_SCALES),
-            )
-            warn["cv"].add(t, cv["rogue_ids"], cv["other_ids"], cv["severity"])
+            cv = step_risks(bodies, p.ids, p.ready, straight, p.offsets, gap_min=settings.margin)
+            warn["cv"].add(t, cv["rogue_ids"], cv["other_ids"], cv["time_to_conflict"])
         return float(env.unwrapped.time) / 60.0
     finally:
         env.close()

@@ -18,9 +18,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roguesim.predictor.conflict_scoring import gap_and_ttc
+from roguesim.predictor.conflict_criterion import TTC_MAX, gap_and_ttc
 
-NEAR_MISS_TTC = 1.5  # [s]
+NEAR_MISS_TTC = TTC_MAX  # [s] the conflict criterion's (predictor.conflict_criterion)
 FREE_FLOW_HEADWAY = 4.0  # [s]
 HEADWAY_BANDS = ((0.0, 5.0), (5.0, 15.0), (15.0, 25.0), (25.0, np.inf))  # [m/s]
 LANE_KEEP_TRIM = 2.0  # [s] left out on both sides of a lane change

@@ -10,6 +10,7 @@ from roguesim.envs.conflict_warnings import bodies_of, conflict_warnings, road_b
 from roguesim.envs.overlay import CONFLICT_ORANGE, conflict_marks, draw_conflicts
 
 SMALL = {"ego_autopilot": True, "terminate_on_ego_crash": False}
+SEQ = {**SMALL, "prediction": {"weights": "synthetic-seq"}}  # look-aheads with modes
 
 
 def _run_until_warned(env, steps: int = 1200) -> dict:
@@ -22,25 +23,53 @@ def _run_until_warned(env, steps: int = 1200) -> dict:
 
 @pytest.mark.slow
 def test_info_carries_this_steps_warnings_equal_to_a_fresh_computation() -> None:
-    env = envs.RogueHighwayEnv(config=SMALL)
+    env = envs.RogueHighwayEnv(config=SEQ)
     _, info = env.reset(seed=0)
     assert info["conflicts"] == []  # nothing is ready at reset
     info = _run_until_warned(env)
     w = env.conflicts
     p = env.online_predictor.current
-    again = conflict_warnings(envs.traffic_snapshot(env), p.ids, p.ready, p.positions, p.offsets, 1.0)
-    for key in ("rogue_ids", "other_ids", "time_to_conflict", "where"):
+    assert p.modes is not None and p.modes.shape[1] > 1
+    again = conflict_warnings(
+        envs.traffic_snapshot(env), p.ids, p.ready, p.positions, p.offsets, 1.0, p.modes, p.mode_probs, 0.45
+    )
+    for key in ("rogue_ids", "other_ids", "risk", "time_to_conflict", "where"):
         np.testing.assert_array_equal(w[key], again[key])
     assert info["conflicts"][0] == {
         "rogue_id": int(w["rogue_ids"][0]),
         "other_id": int(w["other_ids"][0]),
+        "risk": float(w["risk"][0]),
         "time_to_conflict": float(w["time_to_conflict"][0]),
         "where": tuple(w["where"][0].tolist()),
     }
     assert len(info["conflicts"]) == len(w["rogue_ids"])
     rogue = set(envs.traffic_snapshot(env).vehicle_id[envs.traffic_snapshot(env).is_rogue].tolist())
     assert set(w["rogue_ids"].tolist()) <= rogue
-    assert np.all(w["time_to_conflict"] <= 5.0 + 1e-9)
+    assert np.all((w["time_to_conflict"] > 0) & (w["time_to_conflict"] <= 5.0 + 1e-9))
+    assert np.all((w["risk"] >= 0.45) & (w["risk"] <= 1.0 + 1e-9))
+    # A higher threshold keeps exactly the riskier of the same warnings.
+    high = conflict_warnings(
+        envs.traffic_snapshot(env), p.ids, p.ready, p.positions, p.offsets, 1.0, p.modes, p.mode_probs, 0.8
+    )
+    np.testing.assert_array_equal(high["rogue_ids"], w["rogue_ids"][w["risk"] >= 0.8])
+    np.testing.assert_array_equal(high["other_ids"], w["other_ids"][w["risk"] >= 0.8])
+    env.close()
+
+
+def test_a_point_predictors_risk_is_zero_or_one() -> None:
+    env = envs.RogueHighwayEnv(config=SMALL)  # the packaged horizon network: one path, no modes
+    env.reset(seed=0)
+    info = _run_until_warned(env)
+    assert {c["risk"] for c in info["conflicts"]} == {1.0}
+    env.close()
+
+
+@pytest.mark.parametrize("value", [1.5, -0.1, float("nan"), True, "0.5", None])
+def test_conflict_threshold_outside_0_1_is_one_line_naming_the_key(value) -> None:
+    with pytest.raises(envs.ConfigError) as err:
+        envs.RogueHighwayEnv(config={"conflict_threshold": value})
+    msg = str(err.value)
+    assert msg.startswith("config key 'conflict_threshold' = ") and "\n" not in msg
 
 
 def test_road_bodies_equal_the_snapshots() -> None:
@@ -94,6 +123,7 @@ def test_wrapper_flags_the_rogues_predicted_to_meet_the_ego() -> None:
     base.conflicts = {
         "rogue_ids": np.array([nearest, nearest]),
         "other_ids": np.array([base.vehicle.vehicle_id, base.vehicle.vehicle_id]),
+        "risk": np.array([0.5, 0.9]),
         "time_to_conflict": np.array([2.0, 1.0]),
         "where": np.zeros((2, 2)),
     }
@@ -120,9 +150,9 @@ def test_conflict_marks_are_drawn_in_orange() -> None:
 
 
 def test_compiled_warnings_equal_the_numpy_reference_at_every_step() -> None:
-    """The live search (one compiled pass) == the NumPy reference on the same bodies and look-aheads,
-    to the bit, step after step of the default scenario."""
-    env = envs.RogueHighwayEnv(config=SMALL)
+    """The live risk (one compiled pass) == the NumPy reference on the same bodies and look-aheads
+    (with modes), to the bit, step after step of the default scenario."""
+    env = envs.RogueHighwayEnv(config=SEQ)
     env.reset(seed=2)
     warned = 0
     for step in range(1200):  # every step compared, until some have warned (and at least 160 steps)
@@ -131,9 +161,10 @@ def test_compiled_warnings_equal_the_numpy_reference_at_every_step() -> None:
         env.step(None)
         p = env.online_predictor.current
         ref = conflict_warnings(
-            road_bodies(env), p.ids, p.ready, p.positions, p.offsets, 1.0, backend="numpy"
-        )
-        for key in ("rogue_ids", "other_ids", "time_to_conflict", "where"):
+            road_bodies(env), p.ids, p.ready, p.positions, p.offsets, 1.0, p.modes, p.mode_probs,
+            threshold=0.45, backend="numpy",
+        )  # fmt: skip
+        for key in ("rogue_ids", "other_ids", "risk", "time_to_conflict", "where"):
             a, b = env.conflicts[key], ref[key]
             assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), key
         warned += len(ref["rogue_ids"])

@@ -257,5 +257,7 @@ def test_reliability_bins_risks_and_counts_the_warnings_followed_by_a_conflict()
     assert [b["warnings"] for b in table] == [1, 0, 0, 0, 0, 1, 0, 0, 0, 3]
     assert table[0]["followed"] == 0.0  # 4.0 s: its conflict at 10 s is more than 5 s later
     assert table[5]["followed"] == 1.0 and table[5]["mean_risk"] == pytest.approx(0.55)
-    assert table[9]["followed"] == pytest.approx(2 / 3) and table[9]["mean_risk"] == pytest.approx((0.95 + 1.0 + 0.97) / 3)
+    assert table[9]["followed"] == pytest.approx(2 / 3) and table[9]["mean_risk"] == pytest.approx(
+        (0.95 + 1.0 + 0.97) / 3
+    )
     assert table[1]["mean_risk"] is None and table[9]["bin"] == [0.9, 1.0]
