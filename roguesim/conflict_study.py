@@ -142,8 +142,9 @@ def run_conflict_study(settings: StudySettings, progress: Callable[[int, int], N
     "seed", "settings"}`; each predictor's entry is `score_warnings`' (events, recall at 1 s and 2 s
     with a bootstrap interval, false alarms per minute, median lead) at its default (the MNN at risk
     >= `threshold`, CV at any predicted conflict within the horizon), on the steps where the
-    rogue's MNN look-ahead was ready, plus its `"curve"` (the sweep), `"sweep"` (what its threshold is) and `"at_budgets"` (best recall at
-    2 s within each false-alarm budget). `progress(done, planned)` after each episode.
+    rogue's MNN look-ahead was ready, plus its `"curve"` (the sweep), `"sweep"` (what its threshold
+    is) and `"at_budgets"` (best recall at 2 s within each false-alarm budget). `progress(done,
+    planned)` after each episode.
     """
     settings.check()
     real, warn = _Rows(), {"mnn": _Rows(), "cv": _Rows()}
