@@ -43,8 +43,9 @@ def warnings_ms(weights: str, steps: int, warmup: int, seed: int, repeats: int) 
     recorded = []
     for _ in range(steps):
         env.step(None)
-        p = env.online_predictor.current
-        recorded.append((road_bodies(env), p))
+        op = env.online_predictor
+        assert op is not None  # prediction is on by default
+        recorded.append((road_bodies(env), op.current))
     ready = int(recorded[-1][1].ready.sum())
     env.close()
     best, raised = float("inf"), 0

@@ -14,6 +14,8 @@ its first warning to `horizon` after its last. Pairs are unordered: (3, 7) and (
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from roguesim.predictor.conflict_criterion import GAP_MIN, TTC_MAX, gap_and_ttc, in_conflict
@@ -183,7 +185,7 @@ def score_curve(
     warn_time: np.ndarray,
     warn_a: np.ndarray,
     warn_b: np.ndarray,
-    raised: np.ndarray,
+    raised: Callable[[float], np.ndarray],
     thresholds: np.ndarray,
     minutes: float,
 ) -> list[dict]:

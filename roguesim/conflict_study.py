@@ -72,10 +72,10 @@ class StudySettings:
             )
         if isinstance(self.seed, bool) or not isinstance(self.seed, int) or not 0 <= self.seed < 2**31:
             raise RoguesimError(f"StudySettings.seed = {self.seed!r}: expected an integer in [0, 2**31)")
-        for name, high in (("min_events", 100_000), ("bootstrap", 100_000)):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= high:
-                raise RoguesimError(f"StudySettings.{name} = {value!r}: expected an integer in [0, {high}]")
+        for name in ("min_events", "bootstrap"):
+            count = getattr(self, name)
+            if isinstance(count, bool) or not isinstance(count, int) or not 0 <= count <= 100_000:
+                raise RoguesimError(f"StudySettings.{name} = {count!r}: expected an integer in [0, 100000]")
         for name, low, high in (
             ("duration", 1.0, 3600.0),
             ("margin", 0.0, 10.0),
@@ -233,7 +233,10 @@ def _run_episode(settings: StudySettings, episode: int, real: _Rows, warn: dict[
                 raise RoguesimError(f"vehicle id {int(snap.vehicle_id.max())} too large to score")
             t = offset + float(info["time"])
             real.add(t, *_real_conflicts(snap, info["collisions"], settings))
-            p = env.online_predictor.current
+            op = env.online_predictor
+            if op is None:
+                raise RoguesimError("the conflict study needs online prediction (config['prediction'])")
+            p = op.current
             if not p.ready.any():
                 continue
             bodies = bodies_of(snap)
