@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from statistics import NormalDist
 from typing import Any
 
 import numpy as np
@@ -31,7 +32,10 @@ HEAVY_MAX_SPEED = 25.0  # [m/s] speed limiter of goods vehicles over 3.5 t (90 k
 # [m/s2] added to a heavy vehicle's keep-right bias: it pulls out only to pass much slower traffic
 # and goes back at once (goods vehicles keep to the right-hand lanes).
 HEAVY_EXTRA_BIAS = 1.0
-EMERGENCY_GAP = 0.5  # [m] bumper gap the emergency layer of car following keeps
+EMERGENCY_GAP = 0.5  # [m] bumper gap the emergency layer of car following keeps behind a moving leader
+# [m] ... and behind a leader it comes to rest behind: the least jam distance, so that a driver with a
+# short time gap who brakes late still stops well short of a standing vehicle.
+EMERGENCY_REST_GAP = 1.5
 ABORT_DURATION = 2.0  # [s] shortest lateral move back into the lane of an aborted lane change
 # [m/s2] most lateral acceleration of a lateral move's path (a lane change, an abort, a cut-in): a
 # move lasts at least long enough for it (move_duration); well inside tyre grip (about 8 m/s2).
@@ -42,9 +46,15 @@ LATERAL_ACC_MAX = 3.0
 class DriverModel:
     """Distributions of the per-driver parameters (uniform on [low, high] unless noted)."""
 
-    time_headway_median: float = 0.75  # IDM T (bumper-to-bumper time gap) [s], log-normal
-    time_headway_sigma: float = 0.3  # log-normal shape
-    time_headway_range: tuple[float, float] = (0.5, 2.0)  # [s] clip
+    # Preferred time headway (front to front) [s]: a shifted log-normal (shift 0.21 s, the published
+    # fit; median and shape calibrated on the headway targets), clipped at its top; drivers who want
+    # to go faster keep shorter headways (rank correlation with the desired speed, see headway_time_gap).
+    headway_shift: float = 0.21
+    headway_median: float = 1.3
+    headway_sigma: float = 1.0
+    headway_max: float = 1.5
+    headway_speed_correlation: float = 0.8
+    time_gap_min: float = 0.1  # [s] least IDM T (bumper-to-bumper time gap)
     jam_distance: tuple[float, float] = (1.5, 3.0)  # IDM s0, bumper to bumper [m]
     politeness: tuple[float, float] = (0.1, 0.5)  # MOBIL p
     keep_right_bias: tuple[float, float] = (0.4, 0.6)  # MOBIL a_bias [m/s2]
@@ -61,17 +71,23 @@ DRIVER_MODEL = DriverModel()
 
 
 def draw_driver(
-    rng: np.random.Generator, vclass: VehicleClass, target_speed: float, model: DriverModel = DRIVER_MODEL
+    rng: np.random.Generator,
+    vclass: VehicleClass,
+    target_speed: float,
+    speed_limit: float,
+    model: DriverModel = DRIVER_MODEL,
 ) -> dict[str, Any]:
     """One human driver's parameters, drawn with `rng` (the vehicle's own stream), under the names
     `driver_row` maps to the table's columns."""
-    lo, hi = model.time_headway_range
     heavy = is_heavy(vclass)
     params: dict[str, Any] = {"heavy": heavy, "BRAKE_MAX": vclass.brake_max}
     params["COMFORT_ACC_MAX"] = vclass.comfort_acc_max * draw(rng, model.acc_scale)
-    t = model.time_headway_median * math.exp(model.time_headway_sigma * float(rng.standard_normal()))
-    params["TIME_WANTED"] = min(max(t, lo), hi)
+    z = float(rng.standard_normal())
     params["JAM_DISTANCE"] = draw(rng, model.jam_distance)
+    v0 = min(target_speed, HEAVY_MAX_SPEED) if heavy else target_speed
+    lo, hi = vclass.speed_fraction
+    rank = (target_speed / speed_limit - lo) / (hi - lo) if hi > lo else 0.5
+    params["TIME_WANTED"] = headway_time_gap(z, rank, params["JAM_DISTANCE"], v0, model)
     params["POLITENESS"] = draw(rng, model.politeness)
     params["KEEP_RIGHT_BIAS"] = draw(rng, model.keep_right_bias)
     params["LANE_CHANGE_MIN_ACC_GAIN"] = model.lane_change_threshold
@@ -89,6 +105,31 @@ def draw_driver(
         params["MAX_SPEED"] = HEAVY_MAX_SPEED
         params["target_speed"] = min(target_speed, HEAVY_MAX_SPEED)
     return params
+
+
+# Leader length [m] a preferred front-to-front headway is turned into a bumper-to-bumper time gap with.
+REFERENCE_LEADER_LENGTH = 5.0
+_NORMAL = NormalDist()
+
+
+def headway_time_gap(z: float, rank: float, jam_distance: float, v0: float, model: DriverModel) -> float:
+    """IDM T [s] of a driver: its preferred time headway (front to front, the shifted log-normal of
+    `model` at the standard normal `z`, pulled towards short headways by the desired speed's `rank`
+    in [0, 1] within its class's range) less what the jam distance and a REFERENCE_LEADER_LENGTH
+    leader take of it at the desired speed v0, at least time_gap_min.
+
+    Shifted log-normal: "Statistical Models for Preferred Time Headway and Time Headway of Drivers
+    in Steady State Car-Following" (9th Int. Conf. on Applications of Advanced Technology in
+    Transportation, ASCE 2006; FHWA aerial data). Faster drivers follow closer: the same drivers
+    (young, with violations) choose short freeway headways and high speeds (Evans & Wasielewski
+    1983; Wasielewski 1984)."""
+    rho = model.headway_speed_correlation
+    q = min(max(rank, 1e-3), 1.0 - 1e-3)
+    mixed = -rho * _NORMAL.inv_cdf(q) + math.sqrt(1.0 - rho * rho) * z
+    scale = model.headway_median - model.headway_shift
+    preferred = min(model.headway_shift + scale * math.exp(model.headway_sigma * mixed), model.headway_max)
+    gap = preferred - (jam_distance + REFERENCE_LEADER_LENGTH) / max(v0, 1.0)
+    return gap if gap > model.time_gap_min else model.time_gap_min
 
 
 def draw(rng: np.random.Generator, value: float | tuple[float, float] | list[float]) -> float:
@@ -187,15 +228,24 @@ def emergency_deceleration(v: float, v_lead: float, b_lead: float, room: float) 
     Kinematics of two constant decelerations: when the speeds meet before the leader stops, the gap
     is least then (b_lead + dv^2 / (2 room)); otherwise it is least when the follower stops, behind
     the leader's stopping point (v^2 / (2 (room + v_lead^2 / (2 b_lead)))). A leader that will stop
-    well ahead asks for little braking, not for its own deceleration."""
+    well ahead asks for little braking, not for its own deceleration. When the follower comes to
+    rest (behind a standing leader or one that stops first), it keeps EMERGENCY_REST_GAP rather than
+    EMERGENCY_GAP: `room` less their difference (at least 0.1 m)."""
     dv = v - v_lead
     if dv <= 0.0:
         return 0.0
-    if b_lead <= 0.0 or 2.0 * room * b_lead < dv * v_lead:  # speeds meet before the leader stops
+    if v_lead > 0.0 and (b_lead <= 0.0 or 2.0 * room * b_lead < dv * v_lead):  # speeds meet, moving
         return b_lead + dv * dv / (2.0 * room)
-    return v * v / (2.0 * (room + v_lead * v_lead / (2.0 * b_lead)))
+    rest = room - (EMERGENCY_REST_GAP - EMERGENCY_GAP)
+    rest = rest if rest > 0.1 else 0.1
+    return v * v / (2.0 * (rest + (v_lead * v_lead / (2.0 * b_lead) if v_lead > 0.0 else 0.0)))
 
 
+SPEEDING_TIME_GAP = 0.4  # [s] IDM T of a speeder
+SPEEDING_LANE_CHANGE = 2.5  # [s] a speeder's lateral move (move_duration keeps it within LATERAL_ACC_MAX)
+# [m/s2] hardest braking a cut-in may ask of its new follower at the start (firm, not an emergency:
+# the gap is one MOBIL refuses, whose safe braking is 2 m/s2).
+CUTIN_FOLLOWER_BRAKING = 3.0
 ZIGZAG_LANE_MARGIN = 0.05  # [m] a weaver's body stays this far inside its lane lines
 
 
@@ -237,16 +287,19 @@ def draw_behaviour(
         return params
     if kind == "speeding":
         s = settings["speeding"]
-        # Passes briskly on either side, into tighter gaps, and checks for a gap twice a second.
+        # Weaves: passes briskly on either side, into tighter gaps (it follows close), in short lane
+        # changes, and looks for a gap four times a second.
         return {
             "target_speed": draw(rng, s["speed_factor"]) * speed_limit,
             "MAX_SPEED": float(s["max_speed"]),
             "COMFORT_ACC_MAX": comfort_acc_max * 1.5,
+            "TIME_WANTED": SPEEDING_TIME_GAP,
             "POLITENESS": 0.0,
             "KEEP_RIGHT_BIAS": 0.0,
             "LANE_CHANGE_MIN_ACC_GAIN": 0.1,
             "SAFE_BRAKING": 3.0,
-            "LANE_CHANGE_DELAY": 0.5,
+            "LANE_CHANGE_DELAY": 0.25,
+            "LANE_CHANGE_DURATION": SPEEDING_LANE_CHANGE,
             "RIGHT_LOOKAHEAD": 0.0,
         }
     if kind == "tailgating":
@@ -273,7 +326,7 @@ def driver_row(
 ) -> dict[int, float]:
     """The float columns of one new driver: its parameters (draw_driver, then draw_behaviour for a
     rogue, on `rng`), under the table's column names."""
-    p = draw_driver(rng, vclass, target_speed, model)
+    p = draw_driver(rng, vclass, target_speed, speed_limit, model)
     if kind != "normal":
         p.update(
             draw_behaviour(rng, kind, rogue, speed_limit, lane_width, vclass.width, p["COMFORT_ACC_MAX"])

@@ -22,9 +22,13 @@ _SPAWN_RIGHT_BONUS = 15.0  # [m]
 # A recycled vehicle enters up to 40 m from the stretch's edge, leaving its follower a 1 s headway.
 _SPAWN_OFFSETS = np.arange(-40.0, 41.0, 5.0)  # [m]
 _SPAWN_HEADWAY = 1.0  # [s]
-# Each lane further right holds this much more of the traffic at reset: the shares MOBIL's keep-right
-# bias settles to (4 lanes: 0.17, 0.22, 0.27, 0.35 from the left), so they hold through an episode.
-START_RIGHT_RATIO = 1.27
+# Lane shares at reset: the shares the traffic settles to (MOBIL's keep-right bias, heavy vehicles
+# in the two right-most lanes, the leftmost lane kept for passing), so they hold through an episode:
+# each lane further right holds START_RIGHT_RATIO more, the leftmost START_LEFT_SHARE of the next
+# one's (4 lanes: 0.17, 0.26, 0.28, 0.30 from the left; measured after 50 s: 0.16-0.19, 0.26,
+# 0.26-0.28, 0.29-0.32).
+START_RIGHT_RATIO = 1.07
+START_LEFT_SHARE = 0.65
 START_SLOT_SPARE = 1.25  # slots per lane at reset, as a multiple of the vehicles per lane
 # Least front-to-front time headway of a vehicle placed on the road (at reset or recycled) [s].
 START_HEADWAY = 1.2
@@ -72,6 +76,15 @@ def apportion(weights: Mapping[str, float], total: int) -> list[str]:
     for i in order[: total - sum(counts)]:
         counts[i] += 1
     return [n for n, c in zip(names, counts) for _ in range(c)]
+
+
+def start_lane_weights(lanes: int) -> np.ndarray:
+    """Relative shares of the traffic placed in each lane at reset, from the left (start_lane_weights
+    START_RIGHT_RATIO, START_LEFT_SHARE)."""
+    w = START_RIGHT_RATIO ** np.arange(lanes, dtype=float)
+    if lanes > 1:
+        w[0] = START_LEFT_SHARE * w[1]
+    return w
 
 
 def heavy_lanes_from(lanes: int) -> int:

@@ -36,7 +36,6 @@ from roguesim.envs.placement import (
     LIGHT_ONLY,
     START_HEADWAY,
     START_LEAST_ACC,
-    START_RIGHT_RATIO,
     START_SLOT_SPARE,
     apportion,
     capped_start_speeds,
@@ -44,6 +43,7 @@ from roguesim.envs.placement import (
     heavy_lanes_from,
     lane_counts,
     spawn_spot,
+    start_lane_weights,
 )
 from roguesim.envs.prediction_settings import default_prediction_config
 from roguesim.envs.predictor_setup import ONLINE_PREDICTORS, LivePredictor, configured_predictor
@@ -187,7 +187,7 @@ class RogueHighwayEnv(HighwayEnv):
         slots_xy = [(k, x_start + (i + 0.5) * spacing) for k in range(lanes) for i in range(per_lane)]
         ego_slot = ego_lane * per_lane + per_lane // 2
         capacity = np.full(lanes, per_lane) - (np.arange(lanes) == ego_lane)
-        counts = lane_counts(START_RIGHT_RATIO ** np.arange(lanes, dtype=float), n_other, capacity)
+        counts = lane_counts(start_lane_weights(lanes), n_other, capacity)
         slots = []
         for k in range(lanes):
             free = [j for j in range(k * per_lane, (k + 1) * per_lane) if j != ego_slot]

@@ -41,6 +41,7 @@ MAX_STEERING = float(ControlledVehicle.MAX_STEERING_ANGLE)  # [rad]
 LANE_MARGIN = 1.0  # [m] Road.neighbour_vehicles counts a vehicle this far beyond a lane's edge in it
 EMERGENCY_GAP = drivers.EMERGENCY_GAP  # [m]
 ABORT_DURATION = drivers.ABORT_DURATION  # [s]
+CUTIN_FOLLOWER_BRAKING = drivers.CUTIN_FOLLOWER_BRAKING  # [m/s2]
 
 
 # ----- car following -----------------------------------------------------------------------------------
@@ -296,6 +297,8 @@ def cut_in(f, i, members, lanes, r, events, n_events):
         room = gap_rear - 1.0
         if closing > 0 and (room <= 0.0 or closing * closing / (2 * room) > 0.7 * brake):
             continue  # the follower could not stop in time
+        if rear >= 0 and follower_acc(f, i, r, rear, r) < -CUTIN_FOLLOWER_BRAKING:
+            continue  # the follower would have to brake harder than firmly
         if mobil_margin(f, i, members, r, k) > 0.0:
             continue  # an ordinary lane change, not a cut-in
         if closing > 0:

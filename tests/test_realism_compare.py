@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from roguesim.errors import RoguesimError
-from roguesim.realism_compare import main, table
+from roguesim.realism_compare import END, START, main, missed, table
 
 
 def report(path: Path, targets: list[tuple[str, float, str, bool]]) -> str:
@@ -35,3 +35,28 @@ def test_a_report_without_targets_is_named(tmp_path: Path, capsys: pytest.Captur
         table([str(bad), str(bad)], ["x", "y"])
     assert main([str(bad)] * 4) == 1
     assert "dataset.json" in capsys.readouterr().err
+
+
+def test_missed_targets_are_listed_with_their_figures(tmp_path: Path) -> None:
+    a = report(tmp_path / "a.json", [("rise", 0.28, "<= 0.1", False), ("braking", 0.0, "<= 5", True)])
+    b = report(tmp_path / "b.json", [("braking", 0.0, "<= 5", True)])
+    assert missed([a, b], ["off", "on"]).splitlines() == [
+        "- off: missed 1: rise 0.28 (wanted <= 0.1)",
+        "- on: every target met",
+    ]
+
+
+def test_doc_block_is_rewritten_between_its_markers_only(tmp_path: Path) -> None:
+    paths = [report(tmp_path / f"{k}.json", [("rise", 0.1 * k, "<= 0.1", k < 2)]) for k in range(4)]
+    doc = tmp_path / "realism.md"
+    doc.write_text(f"# Title\n\n{START}\nold table\n{END}\n\nkept\n")
+    assert main([*paths, "--doc", str(doc)]) == 0
+    text = doc.read_text()
+    assert text.startswith("# Title\n\n" + START + "\n| target | wanted |") and text.endswith(
+        END + "\n\nkept\n"
+    )
+    assert "old table" not in text and "- after, rogues on: missed 1: rise 0.3 (wanted <= 0.1)" in text
+    plain = tmp_path / "plain.md"
+    plain.write_text("no markers\n")
+    assert main([*paths, "--doc", str(plain)]) == 1
+    assert plain.read_text() == "no markers\n"  # untouched

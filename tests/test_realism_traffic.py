@@ -11,7 +11,17 @@ import pytest
 
 from roguesim import envs
 from roguesim.envs.config import VEHICLE_CLASSES
-from roguesim.envs.drivers import HEAVY_MAX_SPEED, iidm, is_heavy
+from roguesim.envs.drivers import (
+    DRIVER_MODEL,
+    EMERGENCY_GAP,
+    EMERGENCY_REST_GAP,
+    HEAVY_MAX_SPEED,
+    driver_row,
+    emergency_deceleration,
+    iidm,
+    is_heavy,
+)
+from roguesim.envs.traffic_arrays import F
 from roguesim.realism import leaders, report
 from roguesim.stopping_test import stopping_margins
 from roguesim.traffic_stats import simulate
@@ -33,6 +43,38 @@ def test_iidm_keeps_the_desired_gap_behind_a_slightly_slower_leader():
     assert iidm(v, v0, 1.2, a, b) < 0 < iidm(v, v0, 0.5, a, b)
     assert iidm(30.0, 25.0, 0.0, a, b) < 0  # above the desired speed: brakes gently
     assert iidm(0.0, 25.0, 0.0, a, b) == pytest.approx(a)
+
+
+def test_emergency_layer_keeps_more_room_where_it_comes_to_rest():
+    extra = EMERGENCY_REST_GAP - EMERGENCY_GAP
+    assert extra > 0
+    # Speeds meet while moving: the moving room as given.
+    assert emergency_deceleration(25.0, 20.0, 0.0, 10.0) == pytest.approx(25.0 / 20.0)
+    # A standing leader, and one that stops first (2 room b_lead >= dv v_lead): the rest room.
+    assert emergency_deceleration(25.0, 0.0, 0.0, 30.0) == pytest.approx(625.0 / (2.0 * (30.0 - extra)))
+    stop = 100.0 / 16.0  # a leader at 10 m/s braking at 8 m/s2 stops within 6.25 m
+    assert emergency_deceleration(25.0, 10.0, 8.0, 20.0) == pytest.approx(
+        625.0 / (2.0 * (20.0 - extra + stop))
+    )
+    assert emergency_deceleration(20.0, 25.0, 8.0, 5.0) == 0.0  # opening: no braking
+
+
+def test_time_gaps_have_a_short_tail_and_faster_drivers_follow_closer():
+    rng = np.random.default_rng(5)
+    car, limit = VEHICLE_CLASSES["car"], 30.0
+    lo, hi = car.speed_fraction
+    v0 = rng.uniform(lo, hi, 4000) * limit
+    rows = [driver_row(rng, car, "normal", float(v), {}, limit, 4.0) for v in v0]
+    t = np.array([r[F.T] for r in rows])
+    s0 = np.array([r[F.S0] for r in rows])
+    preferred = t + (s0 + 5.0) / v0  # front to front behind a 5 m car at the desired speed
+    assert t.min() >= DRIVER_MODEL.time_gap_min - 1e-12
+    assert preferred[t > DRIVER_MODEL.time_gap_min].min() >= DRIVER_MODEL.headway_shift
+    assert preferred.max() <= DRIVER_MODEL.headway_max + 1e-9
+    assert 0.03 <= np.mean(preferred < 0.5) <= 0.15  # the tail that gives the headways under 0.5 s
+    assert 0.8 <= np.median(preferred) <= DRIVER_MODEL.headway_max
+    fast = v0 > np.median(v0)
+    assert np.median(t[fast]) < np.median(t[~fast]) - 0.2
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

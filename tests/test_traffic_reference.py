@@ -20,7 +20,7 @@ import traffic_oracle as reference
 
 from roguesim.envs import RogueHighwayEnv
 from roguesim.envs import traffic_kernels as kernels
-from roguesim.envs.drivers import move_duration
+from roguesim.envs.drivers import CUTIN_FOLLOWER_BRAKING, move_duration
 from roguesim.envs.traffic_arrays import K_CUTIN, KIND_CODE, N_EVENT, E, F, I
 from roguesim.envs.traffic_kernels import ABORT_DURATION
 
@@ -497,7 +497,7 @@ def test_cut_in_into_the_most_urgent_gap(sandbox: Sandbox) -> None:
     box = sandbox
     r = make_cutter(box)
     box.place(box.use(), 2, 15.0, 25.0)
-    rear = box.place(box.use(), 2, -16.0, 27.0)  # closing at 2 m/s, can still stop: the urgent gap
+    rear = box.place(box.use(), 2, -40.0, 27.0)  # closing at 2 m/s, brakes firmly at most: the urgent gap
     tick = box.tick("cut-in")
     f, i = tick.decided
     assert tick.n_events == 1
@@ -510,6 +510,17 @@ def test_cut_in_into_the_most_urgent_gap(sandbox: Sandbox) -> None:
     # The cut-in's own, short lateral move (longer only if it would swerve beyond LATERAL_ACC_MAX).
     assert f[r, F.MOVE_DUR] == move_duration(box.f[r, F.CUT_DUR], f[r, F.MOVE_FROM], f[r, F.MOVE_RATE])
     assert f[r, F.MOVE_DUR] < box.f[r, F.CUT_DUR] + 0.5
+
+
+def test_no_cut_in_that_makes_the_follower_brake_harder_than_firmly(sandbox: Sandbox) -> None:
+    box = sandbox
+    r = make_cutter(box)
+    box.place(box.use(), 2, 15.0, 25.0)
+    rear = box.place(box.use(), 2, -16.0, 27.0)  # could stop, but only braking hard
+    box.place(box.use(), 0, 3.0, 25.0)  # and lane 0 taken
+    assert kernels.follower_acc(box.f, box.i, r, rear, r) < -CUTIN_FOLLOWER_BRAKING
+    tick = box.tick("cut-in into a gap too short for firm braking")
+    assert tick.n_events == 0 and tick.decided[1][r, I.TARGET] == 1
 
 
 def test_cut_in_refused_looks_again_in_a_second(sandbox: Sandbox) -> None:

@@ -18,7 +18,9 @@ import numpy as np
 from roguesim.envs.drivers import (
     ABORT_DURATION,
     ACC_COOLNESS,
+    CUTIN_FOLLOWER_BRAKING,
     EMERGENCY_GAP,
+    EMERGENCY_REST_GAP,
     LATERAL_ACC_MAX,
     MIN_JERK_PEAK,
     RATE_RAMP_PEAK,
@@ -113,13 +115,18 @@ def _emergency_deceleration(
     v: np.ndarray, v_lead: np.ndarray, b_lead: np.ndarray, room: np.ndarray
 ) -> np.ndarray:
     """envs.drivers.emergency_deceleration elementwise: the least constant deceleration keeping `room`
-    behind a leader braking at b_lead until it stops (the smaller gap of the speed match or the stop)."""
+    behind a leader braking at b_lead until it stops (the smaller gap of the speed match or the stop;
+    EMERGENCY_REST_GAP at rest)."""
     dv = v - v_lead
     # Time to the speed match at deceleration b_lead + dv^2/(2 room) is 2 room / dv; the leader's stop
     # v_lead / b_lead. Compared without dividing: 2 room b_lead < dv v_lead.
-    meet_first = (b_lead <= 0.0) | (2.0 * room * b_lead < dv * v_lead)
+    meet_first = (v_lead > 0.0) & ((b_lead <= 0.0) | (2.0 * room * b_lead < dv * v_lead))
+    # Coming to rest, the follower keeps EMERGENCY_REST_GAP instead of EMERGENCY_GAP.
+    rest = room - (EMERGENCY_REST_GAP - EMERGENCY_GAP)
+    rest = np.where(rest > 0.1, rest, 0.1)
     with _quiet():
-        at_stop = v * v / (2.0 * (room + v_lead * v_lead / (2.0 * np.where(b_lead > 0.0, b_lead, 1.0))))
+        lead_stop = np.where(v_lead > 0.0, v_lead * v_lead / (2.0 * np.where(b_lead > 0.0, b_lead, 1.0)), 0.0)
+        at_stop = v * v / (2.0 * (rest + lead_stop))
     at_match = b_lead + dv * dv / (2.0 * room)
     return np.where(dv <= 0.0, 0.0, np.where(meet_first, at_match, at_stop))
 
@@ -303,6 +310,8 @@ def _cut_in(
             urgency = np.where(closing > 0, gap_rear / closing, gap_rear / np.maximum(v_rear, 1.0) + 10.0)
         # The follower could not stop in time (or is within a metre already).
         ok &= ~((closing > 0) & ((gap_rear - 1.0 <= 0.0) | (stop > 0.7 * brake)))
+        # ... or would have to brake harder than firmly.
+        ok &= ~((rear >= 0) & (_follower_acc(f, i, r, re, r) < -CUTIN_FOLLOWER_BRAKING))
         ok &= ~(_mobil_margin(f, i, nb, r, k_in) > 0.0)  # an ordinary lane change, not a cut-in
         take = ok & ((best < 0) | (urgency < best_urgency))
         best = np.where(take, k, best)
