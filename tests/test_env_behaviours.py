@@ -9,6 +9,7 @@ from highway_env.vehicle.kinematics import Vehicle
 
 from roguesim import envs
 from roguesim.envs.config import VEHICLE_CLASSES
+from roguesim.envs.drivers import CUTIN_FOLLOWER_BRAKING
 
 
 def run(steps: int, seed: int, **config) -> tuple[envs.RogueHighwayEnv, dict[int, list], list[dict]]:
@@ -83,11 +84,12 @@ def test_cut_ins_take_gaps_mobil_would_refuse():
         traffic_length=500.0,
         rogue={"behaviours": {"cutin": 1.0}, "cutin": {"rate": 0.5}},
     )
-    assert len(cut_ins) >= 15
+    assert len(cut_ins) >= 10  # 0.5 attempts/s each; only into gaps whose follower need not brake hard
     limit = -envs.RogueHighwayEnv.default_config()["rogue"]["cutin"]["min_clearance"]
     for c in cut_ins:
         assert abs(c["to_lane"] - c["from_lane"]) == 1
         assert c["gap_front"] >= -limit and c["gap_rear"] >= -limit
+        assert c["follower_braking"] >= -CUTIN_FOLLOWER_BRAKING - 1e-9  # firm braking at most
     refused = [c for c in cut_ins if not c["mobil_accepts"]]
     unsafe = [c for c in cut_ins if not c["mobil_safe"]]
     # MOBIL refuses most of them, many because of the braking they impose on the new follower.
