@@ -139,6 +139,7 @@ _SHELL_SCALING = (
     (re.compile(r"(--epochs )(\d+)"), _at_most(2)),
     (re.compile(r"(--timesteps )(\d+)"), _at_most(256)),
     (re.compile(r"(--eval-episodes )(\d+)"), _at_most(1)),
+    (re.compile(r"(--min-events )(\d+)"), _at_most(1)),
     (re.compile(r"--seeds 0 1 2\b"), "--seeds 0"),
     (re.compile(r"--preset paper\b(?!.*--duration)"), "--preset paper --duration 12"),
 )
