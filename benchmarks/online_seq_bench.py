@@ -1,11 +1,13 @@
-"""Online look-ahead cost per step at 20 rogues: the default weights against sequence MNN weights.
+"""Online look-ahead cost per step at 20 rogues: the horizon MNN against the sequence MNN, one run.
 
-    python benchmarks/online_seq_bench.py [--steps 300] [--weights synthetic-seq]
+    python benchmarks/online_seq_bench.py [--steps 300] [--repeats 3] [--weights synthetic,synthetic-seq]
     OPENBLAS_NUM_THREADS=1 python benchmarks/online_seq_bench.py   # one BLAS thread
 
 The default scenario (80 normal + 20 rogue vehicles, ego on autopilot, 20 Hz); the time of the
 online predictor's `update` (reading the traffic, the look-ahead of every rogue, live accuracy),
-wall clock, after 80 warm-up steps that make every rogue ready. Median and mean per step.
+wall clock, after 80 warm-up steps that make every rogue ready. The variants run interleaved,
+`--repeats` times each (same seed); per variant the repeat with the lowest median is shown, with
+its mean, and the ratio of medians to the first variant.
 """
 
 from __future__ import annotations
@@ -43,15 +45,22 @@ def main() -> None:
     """Print both variants side by side."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=300)
-    ap.add_argument("--weights", default="synthetic-seq")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--weights", default="synthetic,synthetic-seq", help="comma-separated weights names")
     args = ap.parse_args()
-    rows = [("default weights", True), (args.weights, {"weights": args.weights})]
-    results = [(name, *update_times(pred, args.steps)) for name, pred in rows]
-    base = np.median(results[0][2])
-    print(f"{'weights':<22}{'rogues':>7}{'median ms':>11}{'mean ms':>9}{'vs default':>12}")
-    for name, n, t in results:
+    names = [w.strip() for w in args.weights.split(",") if w.strip()]
+    best: dict[str, tuple[int, np.ndarray]] = {}
+    for _ in range(max(1, args.repeats)):
+        for name in names:
+            n, t = update_times({"weights": name}, args.steps)
+            if name not in best or np.median(t) < np.median(best[name][1]):
+                best[name] = (n, t)
+    base = np.median(best[names[0]][1])
+    print(f"{'weights':<22}{'rogues':>7}{'median ms':>11}{'mean ms':>9}{'vs ' + names[0]:>20}")
+    for name in names:
+        n, t = best[name]
         med = np.median(t)
-        print(f"{name:<22}{n:>7}{med * 1e3:>11.3f}{t.mean() * 1e3:>9.3f}{med / base:>11.1f}x")
+        print(f"{name:<22}{n:>7}{med * 1e3:>11.3f}{t.mean() * 1e3:>9.3f}{med / base:>19.2f}x")
 
 
 if __name__ == "__main__":

@@ -19,13 +19,14 @@ A window's input is the sequence of these vectors every `seq_dt` over the last `
 seconds (`FeatureConfig.seq_steps` samples, oldest first), i.e. the 3 s of own history
 (velocities, lateral offset) with the neighbours at every sample. Offline, `frames_features`
 computes every row of a whole recording (one frame at a time, vectorised over the vehicles of
-the frame) and `window_sequences` gathers the sequences; online, `FeatureRing` keeps the last
-frames' rows and returns the same sequences (tests/test_predictor_features.py checks equality).
+the frame) and `window_sequences` gathers the sequences; online, `feature_ring.FeatureRing`
+keeps the last frames' rows (computed by the compiled `frame_kernel`, this module's
+`frame_features` its reference) and returns the same sequences (tests/test_predictor_features.py
+checks equality).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -292,54 +293,3 @@ def window_sequences(features: np.ndarray, ends: np.ndarray, steps: int, stride:
     """
     offs = (np.arange(steps) - (steps - 1)) * int(stride)
     return features[np.asarray(ends)[:, None] + offs[None, :]]
-
-
-class FeatureRing:
-    """The online side: the last frames' FRAME_FEATURES of the tracked vehicles, by vehicle id.
-
-    Each simulation frame, call `push(frame, rows)` with the live traffic table's columns for
-    that frame (`Frame.of(ids, x, y, vx, vy, lane, length)`) and the rows of the vehicles to
-    predict (e.g. the rogues); it computes their `frame_features` and stores them. `sequences(ids)`
-    then returns the (n, config.seq_steps, F) input sequences of those vehicle ids, sampled every
-    `config.stride(dt)` frames back from the newest, exactly what `window_sequences` builds offline,
-    plus a (n,) bool `ready` (False while a vehicle has fewer than history_s of frames).
-    """
-
-    def __init__(self, config: FeatureConfig, dt: float) -> None:
-        self.config = config
-        self.stride = config.stride(dt)
-        self.capacity = (config.seq_steps - 1) * self.stride + 1
-        self._ids: list[np.ndarray] = []
-        self._feats: list[np.ndarray] = []
-
-    def push(self, frame: Frame, rows: np.ndarray | None = None) -> np.ndarray:
-        """Features of this frame's `rows` (stored, and returned)."""
-        rows = np.arange(len(frame.x)) if rows is None else np.asarray(rows, np.int64)
-        feats = frame_features(frame, rows, self.config.road)
-        ids = frame.vehicle[rows]
-        order = np.argsort(ids, kind="stable")
-        self._ids.append(ids[order])
-        self._feats.append(feats[order])
-        if len(self._ids) > self.capacity:
-            del self._ids[0], self._feats[0]
-        return feats
-
-    def sequences(self, ids: Sequence[int] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(sequences (n, steps, F), ready (n,)) for vehicle ids; unready rows are zeros."""
-        ids = np.asarray(ids, np.int64)
-        steps = self.config.seq_steps
-        out = np.zeros((len(ids), steps, len(FRAME_FEATURES)))
-        ready = np.full(len(ids), len(self._ids) >= self.capacity)
-        for s in range(steps):
-            back = (steps - 1 - s) * self.stride  # frames back from the newest
-            if back >= len(self._ids):
-                ready[:] = False
-                continue
-            known, feats = self._ids[-1 - back], self._feats[-1 - back]
-            pos = np.clip(np.searchsorted(known, ids), 0, max(len(known) - 1, 0))
-            hit = (len(known) > 0) & (known[pos] == ids) if len(known) else np.zeros(len(ids), bool)
-            ready &= hit
-            if len(known):
-                out[hit, s] = feats[pos[hit]]
-        out[~ready] = 0.0
-        return out, ready

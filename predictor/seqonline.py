@@ -12,8 +12,9 @@ mean: the path minimising the expected squared error), "modes" (n, K, steps, 2),
 (n, K) and "sigma" (n, K, steps, 2) for the next 5 s at dt; rows not ready (under 3 s seen)
 hold the current position at every step, probability 1 on mode 0 and zero spread. The
 look-ahead of a ready vehicle equals the offline one (`seqeval.evaluate_seq`) on the same frames
-(tests/test_predictor_seqonline.py). No simulator import: the env passes its traffic table's
-columns.
+(tests/test_predictor_seqonline.py). The network runs its compiled forward-only pass
+(`predictor.seqfast`, equal to `SeqMNN.predict` to 1e-9), reading the feature ring in place. No
+simulator import: the env passes its traffic table's columns.
 """
 
 from __future__ import annotations
@@ -21,7 +22,9 @@ from __future__ import annotations
 import numpy as np
 
 from roguesim.predictor.errors import PredictorError
-from roguesim.predictor.features import FeatureRing, Frame
+from roguesim.predictor.feature_ring import FeatureRing
+from roguesim.predictor.features import Frame
+from roguesim.predictor.seqfast import SeqInference
 from roguesim.predictor.seqmnn import SeqMNN
 from roguesim.predictor.windows import HORIZON_S, steps_for
 
@@ -33,6 +36,7 @@ class SeqLookahead:
         self.model = model
         self.ring = FeatureRing(model.features, model.dt)
         self.steps = steps_for(horizon_s, model.dt, "horizon")
+        self.inference = SeqInference(model, self.steps)
         self._prev_ids = np.zeros(0, np.int64)
         self._prev_pos = np.zeros((0, 2))
 
@@ -44,25 +48,15 @@ class SeqLookahead:
         self.ring.push(frame, rows)
         ids = frame.vehicle[rows]
         pos = np.stack([frame.x[rows], frame.y[rows]], axis=1)
-        seq, ready = self.ring.sequences(ids)
+        at, slots, ready = self.ring.sample_rows(ids)
         j = np.clip(np.searchsorted(self._prev_ids, ids), 0, max(len(self._prev_ids) - 1, 0))
         seen = (self._prev_ids[j] == ids) if len(self._prev_ids) else np.zeros(len(ids), bool)
         u = np.where(seen[:, None], pos - self._prev_pos[j] if len(self._prev_ids) else 0.0, 0.0)
         ready &= seen
         order = np.argsort(ids, kind="stable")
         self._prev_ids, self._prev_pos = ids[order], pos[order]
-        n, K = len(ids), self.model.modes
-        out = {
-            "ids": ids,
-            "ready": ready,
-            "positions": np.repeat(pos[:, None], self.steps, axis=1),
-            "modes": np.repeat(np.repeat(pos[:, None, None], self.steps, axis=2), K, axis=1),
-            "mode_probs": np.zeros((n, K)),
-            "sigma": np.zeros((n, K, self.steps, 2)),
-        }
-        out["mode_probs"][:, 0] = 1.0
-        if ready.any():
-            pred = self.model.predict(seq[ready], pos[ready], u[ready], self.steps)
-            for name in ("positions", "modes", "mode_probs", "sigma"):
-                out[name][ready] = pred[name]
+        # Fresh arrays every step: the caller keeps them (infos, parked predictions).
+        out: dict[str, np.ndarray] = {"ids": ids, "ready": ready, **self.inference.empty_outputs(len(ids))}
+        src = np.where(ready, np.cumsum(ready) - 1, -1)
+        self.inference.predict_ring_into(self.ring.ring, at, slots[ready], src, pos, u, out)
         return out

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from roguesim.predictor.errors import PredictorError
+from roguesim.predictor.feature_ring import FeatureRing
 from roguesim.predictor.features import (
     FRAME_FEATURES,
     SLOT_RANGE,
     FeatureConfig,
-    FeatureRing,
     Frame,
     FrameTable,
     frame_features,
