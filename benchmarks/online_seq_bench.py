@@ -5,7 +5,8 @@
 
 The default scenario (80 normal + 20 rogue vehicles, ego on autopilot, 20 Hz); the time of the
 online predictor's `update` (reading the traffic, the look-ahead of every rogue, live accuracy),
-wall clock, after 80 warm-up steps that make every rogue ready. The variants run interleaved,
+CPU time of the calling thread (on a shared machine wall time mostly measures the other jobs;
+the env runs BLAS on this one thread), after 80 warm-up steps that make every rogue ready. The variants run interleaved,
 `--repeats` times each (same seed); per variant the repeat with the lowest median is shown, with
 its mean, and the ratio of medians to the first variant.
 """
@@ -23,16 +24,16 @@ WARMUP = 80
 
 
 def update_times(prediction: object, steps: int) -> tuple[int, np.ndarray]:
-    """(rogues predicted, per-step update seconds) over `steps` steps after the warm-up."""
+    """(rogues predicted, per-step update CPU seconds of this thread) over `steps` steps after the warm-up."""
     env = envs.RogueHighwayEnv(config={"ego_autopilot": True, "prediction": prediction})
     env.reset(seed=0)
     op = env.unwrapped.online_predictor
     update, times = op.update, []
 
     def timed(e: object) -> object:
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         out = update(e)
-        times.append(time.perf_counter() - t0)
+        times.append(time.thread_time() - t0)
         return out
 
     op.update = timed  # type: ignore[method-assign]

@@ -31,12 +31,14 @@ class FeatureRing:
     """
 
     _feats: np.ndarray  # (capacity, slots, F)
+    _extra: np.ndarray  # (capacity, slots, extra): the user's values per stored row
     _present: np.ndarray  # (capacity, slots) bool: the slot's vehicle was in that frame
     _slot_id: np.ndarray  # (slots,) vehicle id, -1 free
     _seen: np.ndarray  # (slots,) the last frame number its vehicle was pushed
 
-    def __init__(self, config: FeatureConfig, dt: float) -> None:
+    def __init__(self, config: FeatureConfig, dt: float, extra: int = 0) -> None:
         self.config = config
+        self.extra_width = int(extra)  # values per row a user caches beside the features (set_extra)
         self.stride = config.stride(dt)
         self.capacity = (config.seq_steps - 1) * self.stride + 1
         self._frames = 0  # frames pushed
@@ -50,11 +52,13 @@ class FeatureRing:
         """Room for `slots` vehicles (existing ones kept)."""
         C, F, old = self.capacity, len(FRAME_FEATURES), self._slots
         feats, present = np.zeros((C, slots, F)), np.zeros((C, slots), bool)
+        extra = np.zeros((C, slots, self.extra_width))
         ids, seen = np.full(slots, -1, np.int64), np.full(slots, np.iinfo(np.int64).min // 2, np.int64)
         if old:
-            feats[:, :old], present[:, :old] = self._feats, self._present
+            feats[:, :old], present[:, :old], extra[:, :old] = self._feats, self._present, self._extra
             ids[:old], seen[:old] = self._slot_id, self._seen
         self._feats, self._present, self._slot_id, self._seen = feats, present, ids, seen
+        self._extra = extra
         self._slots = slots
 
     def _lookup(self, ids: np.ndarray) -> np.ndarray:
@@ -104,6 +108,17 @@ class FeatureRing:
         s = np.maximum(slot, 0)
         ready = (slot >= 0) & self._present[at[None, :], s[:, None]].all(axis=1)
         return at, np.where(ready, s, 0), ready
+
+    def set_extra(self, values: np.ndarray) -> None:
+        """Store values (r, extra) beside the rows of the last push (e.g. a product the network
+        would otherwise recompute every frame for every window that holds the row)."""
+        head = (self._frames - 1) % self.capacity
+        self._extra[head, self._pushed[1]] = values
+
+    @property
+    def extra(self) -> np.ndarray:
+        """The values of `set_extra` (capacity, slots, extra), placed like `ring` (read only)."""
+        return self._extra
 
     @property
     def ring(self) -> np.ndarray:

@@ -5,8 +5,9 @@ reference, the training model's own `seqmnn.forward`; tests/test_predictor_seqfa
 them equal to 1e-9) for a batch of windows, in three compiled passes and two BLAS products on
 buffers allocated once:
 
-1. normalise the sequences and run the input memory neurons: [x | v_i] rows (n T, 2F);
-2. one product with [W_i; F_i] (the two input products of `forward` at once);
+1. normalise the sequences and run the input memory neurons: x and v_i rows (n T, F);
+2. x W_i (online: computed once per frame when the frame is pushed, `project`, and gathered from
+   the feature ring's cache) and one product v_i F_i;
 3. tanh and the hidden memory neurons, keeping h(T) and v_h(T) (no backward cache);
 4. one product with [W_h; F_h], plus b_o;
 5. spreads, mode probabilities, interpolation from the knots onto every step and constant velocity,
@@ -36,8 +37,8 @@ _EXP_MAGIC = 1023.0 + 2.0**52  # k + this holds k + 1023 as the integer of its m
 _SIGMA_FLOOR = 1e-6  # SeqMNN.predict's floor on the interpolated spread
 
 
-def _memory_inputs(src, at, slot, x_mean, x_scale, a_i, xv):
-    """xv (n T, 2F): normalised x(t) in the first F columns, the input memory v_i(t) in the last F.
+def _memory_inputs(src, at, slot, x_mean, x_scale, a_i, xs, vs):
+    """xs (n T, F) the normalised x(t), vs (n T, F) the input memory v_i(t), of every window.
 
     Window b's sample t is src[at[t], slot[b]] (a feature ring: frames x vehicles x F; or a batch
     of sequences seen as T x n x F).
@@ -48,18 +49,29 @@ def _memory_inputs(src, at, slot, x_mean, x_scale, a_i, xv):
         row = src[at[0], slot[b]]
         for f in range(F):
             x = (row[f] - x_mean[f]) / x_scale[f]
-            xv[base, f] = x
-            xv[base, F + f] = x  # settled on the first sample
+            xs[base, f] = x
+            vs[base, f] = x  # settled on the first sample
         for t in range(1, T):
             r = base + t
             row = src[at[t], slot[b]]
             for f in range(F):
-                xv[r, f] = (row[f] - x_mean[f]) / x_scale[f]
-                xv[r, F + f] = a_i[f] * xv[r - 1, f] + (1.0 - a_i[f]) * xv[r - 1, F + f]
+                xs[r, f] = (row[f] - x_mean[f]) / x_scale[f]
+                vs[r, f] = a_i[f] * xs[r - 1, f] + (1.0 - a_i[f]) * vs[r - 1, f]
 
 
-def _hidden(m, b_h, a_h, T, hv, pbuf, kbuf):
-    """hv (n, 2H): h(T) and the hidden memory v_h(T) from the pre-activations m (n T, H) (m becomes h).
+def _gather_rows(extra, at, slot, out):
+    """out (n T, H): extra[at[t], slot[b]] in window order (the projections x W_i cached per frame)."""
+    T, n, H = at.shape[0], slot.shape[0], extra.shape[2]
+    for b in range(n):
+        for t in range(T):
+            row = extra[at[t], slot[b]]
+            for j in range(H):
+                out[b * T + t, j] = row[j]
+
+
+def _hidden(m, xw, b_h, a_h, T, hv, pbuf, kbuf):
+    """hv (n, 2H): h(T) and the hidden memory v_h(T) from the pre-activations m + xw + b_h, with
+    m = v_i F_i and xw = x W_i, each (n T, H) (m becomes h).
 
     tanh(x) = sign(x) (1 - e) / (1 + e), e = exp(-2|x|) = 2^k p(q), in three flat loops without
     calls or float-to-integer conversions, so that each vectorises (the library tanh does not).
@@ -67,13 +79,14 @@ def _hidden(m, b_h, a_h, T, hv, pbuf, kbuf):
     n = hv.shape[0]
     H = b_h.shape[0]
     x = m.reshape(-1)
+    w = xw.reshape(-1)
     p = pbuf.reshape(-1)
     kf = kbuf.reshape(-1)
     ki = kbuf.reshape(-1).view(np.int64)
     size = n * T * H
     for r in range(n * T):
         for j in range(H):
-            x[r * H + j] += b_h[j]
+            x[r * H + j] = w[r * H + j] + x[r * H + j] + b_h[j]
     for i in range(size):
         z = -2.0 * min(abs(x[i]), _TANH_ONE)
         k = np.floor(z * _LOG2E + 0.5)
@@ -158,13 +171,13 @@ def _outputs(  # noqa: C901  (numba kernel, held equal to SeqMNN.predict)
 
 
 @functools.cache
-def _compiled() -> tuple[Callable, Callable, Callable]:
-    """The three passes compiled by numba (cached on disk in the user cache directory)."""
+def _compiled() -> tuple[Callable, Callable, Callable, Callable]:
+    """The passes compiled by numba (cached on disk in the user cache directory)."""
     numba_cache_dir()
     import numba
 
     jit = numba.njit(fastmath=False, nogil=True, cache=True)
-    return jit(_memory_inputs), jit(_hidden), jit(_outputs)
+    return jit(_memory_inputs), jit(_gather_rows), jit(_hidden), jit(_outputs)
 
 
 def knot_plan(knots: tuple[int, ...], steps: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -186,7 +199,8 @@ class SeqInference:
         self.model = model
         self.steps = int(steps)
         self.T = model.features.seq_steps
-        self._wf = np.ascontiguousarray(np.vstack([p["W_i"], p["F_i"]]), np.float64)
+        self._w_i = np.ascontiguousarray(p["W_i"], np.float64)
+        self._f_i = np.ascontiguousarray(p["F_i"], np.float64)
         self._wh = np.ascontiguousarray(np.vstack([p["W_h"], p["F_h"]]), np.float64)
         self._b_h = np.ascontiguousarray(p["b_h"], np.float64)
         self._b_o = np.ascontiguousarray(p["b_o"], np.float64)
@@ -202,41 +216,61 @@ class SeqInference:
 
     def _grow(self, n: int) -> None:
         """Buffers for n windows."""
-        F2, H, n_out = self._wf.shape[0], self._wf.shape[1], self._wh.shape[1]
-        self._xv = np.empty((n * self.T, F2))
+        F, H, n_out = self._w_i.shape[0], self._w_i.shape[1], self._wh.shape[1]
+        self._xs = np.empty((n * self.T, F))
+        self._vs = np.empty((n * self.T, F))
         self._m = np.empty((n * self.T, H))
+        self._xw = np.empty((n * self.T, H))
         self._p = np.empty((n * self.T, H))
         self._k = np.empty((n * self.T, H))
         self._hv = np.empty((n, 2 * H))
         self._z = np.empty((n, n_out))
         self._rows = n
 
+    @property
+    def hidden_size(self) -> int:
+        """Hidden neurons H (the width of `project`'s rows)."""
+        return int(self._w_i.shape[1])
+
+    def project(self, feats: np.ndarray) -> np.ndarray:
+        """x W_i (r, H) of raw feature rows (r, F): what a feature ring caches per frame (`extra`)."""
+        x = (np.asarray(feats, np.float64) - self._x_mean) / self._x_scale
+        return x @ self._w_i
+
     def outputs_z(self, seq: np.ndarray) -> np.ndarray:
         """The network's raw outputs z (n, O) of raw feature sequences (n, T, F) (a view of a buffer)."""
         seq = np.asarray(seq, np.float64)
         if seq.ndim != 3 or seq.shape[1:] != (self.T, len(self._x_mean)):
             raise PredictorError(f"SeqInference: sequences of shape {seq.shape}, expected (n, {self.T}, F)")
-        return self._forward(seq.transpose(1, 0, 2), np.arange(self.T), np.arange(len(seq)))
+        return self._forward(seq.transpose(1, 0, 2), None, np.arange(self.T), np.arange(len(seq)))
 
-    def _forward(self, src: np.ndarray, at: np.ndarray, slot: np.ndarray) -> np.ndarray:
-        """z (n, O) of the windows src[at[t], slot[b]] (see `_memory_inputs`)."""
-        memory, hidden, _ = _compiled()
+    def _forward(
+        self, src: np.ndarray, extra: np.ndarray | None, at: np.ndarray, slot: np.ndarray
+    ) -> np.ndarray:
+        """z (n, O) of the windows src[at[t], slot[b]] (see `_memory_inputs`); `extra` holds their
+        x W_i at the same places (a ring's cache), or None to compute it here."""
+        memory, gather, hidden, _ = _compiled()
         n = len(slot)
         if n > self._rows:
             self._grow(max(n, 2 * self._rows))
         nt = n * self.T
-        xv, m, hv, z = self._xv[:nt], self._m[:nt], self._hv[:n], self._z[:n]
+        xs, vs, m, xw = self._xs[:nt], self._vs[:nt], self._m[:nt], self._xw[:nt]
+        hv, z = self._hv[:n], self._z[:n]
         if n:
-            memory(src, at, slot, self._x_mean, self._x_scale, self._a_i, xv)
-            np.matmul(xv, self._wf, out=m)
-            hidden(m, self._b_h, self._a_h, self.T, hv, self._p[:nt], self._k[:nt])
+            memory(src, at, slot, self._x_mean, self._x_scale, self._a_i, xs, vs)
+            if extra is None:
+                np.matmul(xs, self._w_i, out=xw)
+            else:
+                gather(extra, at, slot, xw)
+            np.matmul(vs, self._f_i, out=m)
+            hidden(m, xw, self._b_h, self._a_h, self.T, hv, self._p[:nt], self._k[:nt])
             np.matmul(hv, self._wh, out=z)
             z += self._b_o
         return z
 
     def _fill(self, z: np.ndarray, src: np.ndarray, last: np.ndarray, u_last: np.ndarray, out: dict) -> None:
         """The output pass (see `predict_into`)."""
-        _, _, outputs = _compiled()
+        outputs = _compiled()[3]
         lo_s, hi_s = LOG_SIGMA_RANGE
         outputs(
             z, np.ascontiguousarray(src, np.int64), self.model.modes, len(self.model.knots),
@@ -264,6 +298,7 @@ class SeqInference:
     def predict_ring_into(
         self,
         ring: np.ndarray,
+        extra: np.ndarray,
         at: np.ndarray,
         slots: np.ndarray,
         src: np.ndarray,
@@ -271,11 +306,13 @@ class SeqInference:
         u_last: np.ndarray,
         out: dict[str, np.ndarray],
     ) -> None:
-        """`predict_into` with window b read from a feature ring: sample t = ring[at[t], slots[b]].
+        """`predict_into` with window b read from a feature ring: sample t = ring[at[t], slots[b]],
+        its x W_i = extra[at[t], slots[b]] (`project`, cached when the frame was pushed).
 
         What `FeatureRing.sequences` would gather, without the copy (`FeatureRing.sample_rows`).
         """
-        z = self._forward(ring, np.ascontiguousarray(at, np.int64), np.ascontiguousarray(slots, np.int64))
+        at, slots = np.ascontiguousarray(at, np.int64), np.ascontiguousarray(slots, np.int64)
+        z = self._forward(ring, extra, at, slots)
         self._fill(z, src, last, u_last, out)
 
     def empty_outputs(self, n: int) -> dict[str, np.ndarray]:

@@ -34,9 +34,9 @@ class SeqLookahead:
 
     def __init__(self, model: SeqMNN, horizon_s: float = HORIZON_S) -> None:
         self.model = model
-        self.ring = FeatureRing(model.features, model.dt)
         self.steps = steps_for(horizon_s, model.dt, "horizon")
         self.inference = SeqInference(model, self.steps)
+        self.ring = FeatureRing(model.features, model.dt, extra=self.inference.hidden_size)
         self._prev_ids = np.zeros(0, np.int64)
         self._prev_pos = np.zeros((0, 2))
 
@@ -45,7 +45,8 @@ class SeqLookahead:
         rows = np.asarray(rows, np.int64)
         if rows.size and (rows.min() < 0 or rows.max() >= len(frame.x)):
             raise PredictorError(f"SeqLookahead.step: rows out of range for {len(frame.x)} vehicles")
-        self.ring.push(frame, rows)
+        # Each frame's x W_i once, not once for every window that holds it.
+        self.ring.set_extra(self.inference.project(self.ring.push(frame, rows)))
         ids = frame.vehicle[rows]
         pos = np.stack([frame.x[rows], frame.y[rows]], axis=1)
         at, slots, ready = self.ring.sample_rows(ids)
@@ -58,5 +59,5 @@ class SeqLookahead:
         # Fresh arrays every step: the caller keeps them (infos, parked predictions).
         out: dict[str, np.ndarray] = {"ids": ids, "ready": ready, **self.inference.empty_outputs(len(ids))}
         src = np.where(ready, np.cumsum(ready) - 1, -1)
-        self.inference.predict_ring_into(self.ring.ring, at, slots[ready], src, pos, u, out)
+        self.inference.predict_ring_into(self.ring.ring, self.ring.extra, at, slots[ready], src, pos, u, out)
         return out

@@ -38,8 +38,10 @@ from roguesim.reproduce_settings import (
     ONLINE_SEED,
     QUICK_DATASETS,
     QUICK_ONLINE_SECONDS,
+    SEQ_WEIGHTS,
     TRAINING_SETS,
     WEIGHTS,
+    SeqWeightsSpec,
     WeightsSpec,
 )
 from roguesim.reproduce_tables import PAPER_TABLE, online_table, render_markdown, results_table, targets
@@ -48,11 +50,14 @@ __all__ = [
     "DATASETS",
     "PAPER_TABLE",
     "QUICK_DATASETS",
+    "SEQ_WEIGHTS",
     "WEIGHTS",
     "Plan",
+    "SeqWeightsSpec",
     "Step",
     "WeightsSpec",
     "check_disjoint_seeds",
+    "compare_seq_weights",
     "compare_weights",
     "evaluate_step",
     "generate_step",
@@ -75,9 +80,11 @@ def episode_seeds(directory: Path) -> set[int]:
 
 def check_disjoint_seeds(plan: Plan) -> dict[str, list[int]]:
     """Episode seeds per dataset; RoguesimError if a held-out seed is also a training seed."""
-    seeds = {name: sorted(episode_seeds(plan.dataset_dir(name))) for name in (*TRAINING_SETS, HELDOUT_SET)}
-    held = set(seeds[HELDOUT_SET])
-    for name in TRAINING_SETS:
+    made = set(plan.datasets())
+    sets = [name for name in (*TRAINING_SETS, HELDOUT_SET) if name in made]
+    seeds = {name: sorted(episode_seeds(plan.dataset_dir(name))) for name in sets}
+    held = set(seeds.get(HELDOUT_SET, []))
+    for name in (n for n in TRAINING_SETS if n in seeds):
         common = held & set(seeds[name])
         if common:
             raise RoguesimError(
@@ -144,6 +151,23 @@ def compare_weights(reproduced: Path, packaged: str) -> dict:
     return {"packaged": str(path), "max_abs_diff": diff, "identical": diff == 0.0}
 
 
+def compare_seq_weights(reproduced: Path, packaged: str) -> dict:
+    """Largest absolute difference of every parameter between two sequence-MNN weights files."""
+    from roguesim.predictor import PredictorError
+    from roguesim.predictor.weights_io import load_model, resolve_weights
+
+    try:
+        path = resolve_weights(packaged)
+    except PredictorError as exc:  # a missing packaged file is a finding to report, not a failure
+        return {"packaged": packaged, "error": str(exc)}
+    a, b = load_model(reproduced), load_model(path)
+    pa, pb = a.params, b.params
+    if {k: np.shape(v) for k, v in pa.items()} != {k: np.shape(v) for k, v in pb.items()}:
+        return {"packaged": str(path), "max_abs_diff": math.inf, "identical": False}
+    diff = max(float(np.max(np.abs(np.asarray(pa[k]) - np.asarray(pb[k])))) for k in pa)
+    return {"packaged": str(path), "max_abs_diff": diff, "identical": diff == 0.0}
+
+
 # ---------------------------------------------------------------------------------------- driver
 
 
@@ -164,7 +188,7 @@ def _run_steps(plan: Plan, log: _Progress) -> tuple[list[dict], dict[str, list[i
     """Every step of the plan in order (the seed check after the last dataset); (step records, seeds)."""
     done: list[dict] = []
     seeds: dict[str, list[int]] = {}
-    last_generate = max(i for i, s in enumerate(plan.steps, 1) if s.argv[0] == "generate")
+    last_generate = max((i for i, s in enumerate(plan.steps, 1) if s.argv[0] == "generate"), default=0)
     for k, step in enumerate(plan.steps, 1):
         log.line(k, step.title)
         log.echo(f"    $ {step.command}")
@@ -173,14 +197,13 @@ def _run_steps(plan: Plan, log: _Progress) -> tuple[list[dict], dict[str, list[i
         done.append({"title": step.title, "command": step.command, "seconds": round(seconds, 2)})
         if k == last_generate:  # before any training: the held-out seeds must be new
             seeds = check_disjoint_seeds(plan)
-            log.echo(
-                f"    episode seeds: held-out {len(seeds[HELDOUT_SET])} episodes, none in a training set"
-            )
+            held = len(seeds.get(HELDOUT_SET, []))
+            log.echo(f"    episode seeds: held-out {held} episodes, none in a training set")
     return done, seeds
 
 
 def _run_online(
-    plan: Plan, specs: list[WeightsSpec], seconds_online: float, log: _Progress, done: list[dict]
+    plan: Plan, specs: list[Any], seconds_online: float, log: _Progress, done: list[dict]
 ) -> dict[str, dict]:
     """The online check of every weights file (numbered after the plan's steps); records go to `done`."""
     online_results: dict[str, dict] = {}
@@ -208,6 +231,7 @@ def reproduce(
     online: bool = True,
     progress: bool = False,
     echo: Callable[[str], None] | None = None,
+    only: tuple[str, ...] | None = None,
 ) -> dict:
     """Run the whole chain into `out`; returns (and writes) the results. Prints progress lines."""
     echo = echo or (lambda line: print(line, file=sys.stderr, flush=True))
@@ -226,27 +250,34 @@ def reproduce(
         workers=workers,
         ngsim=None if ngsim is None else Path(ngsim),
         progress=progress,
+        only=only,
     )
     for sub in ("weights", "eval"):
         (plan.out / sub).mkdir(parents=True, exist_ok=True)
-    specs = plan.weights()
-    log = _Progress(echo, len(plan.steps) + (len(specs) if online else 0) + 1)
+    seq_specs = plan.seq_weights()
+    specs: list[Any] = [*plan.weights(), *seq_specs]
+    # The sequence MNN runs live only at the env's observation step: NGSIM's 10 Hz ones are not checked.
+    live = [w for w in specs if not (w in seq_specs and w.source == "ngsim")]
+    log = _Progress(echo, len(plan.steps) + (len(live) if online else 0) + 1)
     done, seeds = _run_steps(plan, log)
     evaluations = {
         spec.name: json.loads(plan.eval_path(spec.name).read_text(encoding="utf-8")) for spec in specs
     }
     seconds_online = QUICK_ONLINE_SECONDS if quick else ONLINE_SECONDS
-    online_results = _run_online(plan, specs, seconds_online, log, done) if online else {}
-    log.line(len(plan.steps) + (len(specs) if online else 0) + 1, "tables and reproduction check")
+    online_results = _run_online(plan, live, seconds_online, log, done) if online else {}
+    log.line(len(plan.steps) + (len(live) if online else 0) + 1, "tables and reproduction check")
     comparison = (
         {}
         if quick
         else {
-            spec.name: compare_weights(plan.weights_path(spec.name), spec.packaged)
+            spec.name: (compare_seq_weights if spec in seq_specs else compare_weights)(
+                plan.weights_path(spec.name), spec.packaged
+            )
             for spec in specs
             if spec.packaged
         }
     )
+    sources = {w.name: w.source for w in WEIGHTS} | {w.name: w.source for w in SEQ_WEIGHTS}
     results: dict[str, Any] = {
         "out": str(plan.out),
         "quick": quick,
@@ -255,10 +286,7 @@ def reproduce(
         "evaluations": evaluations,
         "online": online_results,
         "comparison": comparison,
-        "targets": {
-            name: targets(ev, {w.name: w.source for w in WEIGHTS}.get(name) == "ngsim")
-            for name, ev in evaluations.items()
-        },
+        "targets": {name: targets(ev, sources.get(name) == "ngsim") for name, ev in evaluations.items()},
         "total_seconds": round(time.perf_counter() - log.started, 1),
     }
     (plan.out / "results.json").write_text(json.dumps(results, indent=1) + "\n", encoding="utf-8")

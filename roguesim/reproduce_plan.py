@@ -10,8 +10,19 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from roguesim.errors import RoguesimError
+from roguesim.predictor.seqtrain import SeqSettings
 from roguesim.predictor.train import TrainSettings
-from roguesim.reproduce_settings import DATASETS, HELDOUT_SET, QUICK_DATASETS, WEIGHTS, WeightsSpec
+from roguesim.reproduce_settings import (
+    DATASETS,
+    HELDOUT_SET,
+    QUICK_DATASETS,
+    QUICK_SEQ_TRAIN,
+    SEQ_WEIGHTS,
+    WEIGHTS,
+    SeqWeightsSpec,
+    WeightsSpec,
+)
 from roguesim.track_sources import NGSIM_MIN_DURATION, load_tracks
 
 
@@ -34,6 +45,19 @@ def train_options(settings: TrainSettings) -> tuple[str, ...]:
             continue
         out += [_flag(f.name), _value(value)]
     return tuple(out)
+
+
+def seq_train_options(settings: SeqSettings) -> tuple[str, ...]:
+    """`roguesim train --model mnn` options that give `settings` (what the command lets one set)."""
+    fit = settings.fit
+    return (
+        "--model", "mnn",
+        "--hidden-choices", ",".join(map(str, settings.hidden)),
+        "--modes", ",".join(map(str, settings.modes)),
+        "--epochs", str(fit.max_epochs),
+        "--max-seconds", _value(float(fit.max_seconds)),
+        "--seed", str(fit.seed),
+    )  # fmt: skip
 
 
 def generate_options(options: dict[str, Any]) -> tuple[str, ...]:
@@ -99,6 +123,48 @@ def train_step(
     return run
 
 
+def seq_train_step(spec: SeqWeightsSpec, settings: SeqSettings, source: Path, out: Path) -> Callable[[], Any]:
+    """`roguesim train --model mnn` as a library call: load the recording, split, train, save."""
+
+    def run() -> Any:
+        from roguesim.predictor.seqtrain import train_seq_split
+        from roguesim.predictor.weights_io import save_model
+        from roguesim.recording import load_recording
+
+        ngsim = source if spec.source == "ngsim" else None
+        recording, sources = load_recording(ngsim=ngsim, data=None if ngsim else source)
+        model = train_seq_split(
+            recording, sources, settings, spec.split, spec.test_fraction, settings.fit.seed
+        )
+        return save_model(model, out)
+
+    return run
+
+
+def seq_evaluate_step(kind: str, source: Path, weights: Path, capture: Path) -> Callable[[], Any]:
+    """`roguesim evaluate --json --weights <sequence MNN>` as a library call; JSON to `capture`."""
+
+    def run() -> Any:
+        from roguesim.evaluation_json import evaluation_json, min_duration_of
+        from roguesim.predictor.protocol import select_evaluation_tracks
+        from roguesim.predictor.seqeval import evaluate_seq
+        from roguesim.predictor.weights_io import load_model
+        from roguesim.recording import load_recording
+
+        model = load_model(weights)
+        ngsim = source if kind == "ngsim" else None
+        recording, _ = load_recording(
+            ngsim=ngsim, data=None if ngsim else source, min_duration=min_duration_of(model, None)
+        )
+        chosen, subset = select_evaluation_tracks(model, recording.tracks)  # type: ignore[arg-type]
+        result = evaluate_seq(model, recording, chosen, subset=subset)
+        capture.parent.mkdir(parents=True, exist_ok=True)
+        capture.write_text(evaluation_json(result, str(weights)) + "\n", encoding="utf-8")
+        return result
+
+    return run
+
+
 def evaluate_step(
     kind: str, source: Path, weights: Path, capture: Path, plot: Path | None
 ) -> Callable[[], Any]:
@@ -133,11 +199,22 @@ class Plan:
     workers: int = 1
     ngsim: Path | None = None
     progress: bool = False
+    only: tuple[str, ...] | None = None  # weights names to train and evaluate (None: all)
     steps: list[Step] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.out = Path(self.out)
+        if self.only is not None:
+            known = {w.name for w in WEIGHTS} | {w.name for w in SEQ_WEIGHTS}
+            unknown = sorted(set(self.only) - known)
+            if unknown:
+                raise RoguesimError(
+                    f"--only: no weights named {unknown[0]!r} (known: {', '.join(sorted(known))})"
+                )
         self.steps = self._build()
+
+    def _wanted(self, name: str) -> bool:
+        return self.only is None or name in self.only
 
     def dataset_dir(self, name: str) -> Path:
         """Where dataset `name` goes."""
@@ -157,10 +234,32 @@ class Plan:
         return [
             w
             for w in WEIGHTS
-            if (w.source != "ngsim" or self.ngsim is not None) and not (self.quick and w.split == "window")
+            if (w.source != "ngsim" or self.ngsim is not None)
+            and not (self.quick and w.split == "window")
+            and self._wanted(w.name)
         ]
 
-    def _source(self, spec: WeightsSpec) -> Path:
+    def seq_weights(self) -> list[SeqWeightsSpec]:
+        """The sequence-MNN weights this plan trains (same rules as `weights`)."""
+        return [
+            w
+            for w in SEQ_WEIGHTS
+            if (w.source != "ngsim" or self.ngsim is not None)
+            and not (self.quick and w.split == "window")
+            and self._wanted(w.name)
+        ]
+
+    def datasets(self) -> dict[str, dict[str, Any]]:
+        """The datasets to generate: all of them, or with --only those its weights read (and the
+        held-out set, which every synthetic evaluation reads)."""
+        every = QUICK_DATASETS if self.quick else DATASETS
+        if self.only is None:
+            return dict(every)
+        used = {w.source for w in self.weights()} | {w.source for w in self.seq_weights()}
+        used.discard("ngsim")
+        return {name: opts for name, opts in every.items() if name in used or (used and name == HELDOUT_SET)}
+
+    def _source(self, spec: WeightsSpec | SeqWeightsSpec) -> Path:
         if spec.source != "ngsim":
             return self.dataset_dir(spec.source)
         assert self.ngsim is not None, "weights() lists NGSIM weights only with an NGSIM file"
@@ -168,7 +267,7 @@ class Plan:
 
     def _build(self) -> list[Step]:
         quiet = () if self.progress else ("--no-progress",)
-        datasets = QUICK_DATASETS if self.quick else DATASETS
+        datasets = self.datasets()
         steps = [
             Step(
                 f"generate dataset {name!r}",
@@ -211,6 +310,7 @@ class Plan:
                     train_step(spec, settings, source, self.weights_path(spec.name), self.progress),
                 )
             )
+        steps += self._seq_train_steps(quiet)
         for spec in self.weights():
             if spec.source == "ngsim":
                 kind, source = "ngsim", self._source(spec)
@@ -235,6 +335,44 @@ class Plan:
                     evaluate_step(
                         kind, source, self.weights_path(spec.name), self.eval_path(spec.name), plot
                     ),
+                )
+            )
+        return steps + self._seq_evaluate_steps()
+
+    def _seq_train_steps(self, quiet: tuple[str, ...]) -> list[Step]:
+        """`train --model mnn` of every sequence-MNN weights file."""
+        steps = []
+        for spec in self.seq_weights():
+            settings = QUICK_SEQ_TRAIN if self.quick else spec.settings
+            source = self._source(spec)
+            argv = (
+                "train",
+                "--ngsim" if spec.source == "ngsim" else "--data",
+                str(source),
+                "--out",
+                str(self.weights_path(spec.name)),
+                *seq_train_options(settings),
+                "--test-fraction",
+                _value(spec.test_fraction),
+                *(("--split", spec.split) if spec.split != "vehicle" else ()),
+                *quiet,
+            )
+            run = seq_train_step(spec, settings, source, self.weights_path(spec.name))
+            steps.append(Step(f"train weights {spec.name!r} ({spec.description})", argv, run))
+        return steps
+
+    def _seq_evaluate_steps(self) -> list[Step]:
+        """`evaluate --json` of every sequence-MNN weights file (NGSIM: its own held-out windows)."""
+        steps = []
+        for spec in self.seq_weights():
+            kind = "ngsim" if spec.source == "ngsim" else "dataset"
+            source = self._source(spec) if kind == "ngsim" else self.dataset_dir(HELDOUT_SET)
+            weights, capture = self.weights_path(spec.name), self.eval_path(spec.name)
+            flag = "--ngsim" if kind == "ngsim" else "--data"
+            argv = ("evaluate", flag, str(source), "--weights", str(weights), "--json")
+            steps.append(
+                Step(
+                    f"evaluate weights {spec.name!r}", argv, seq_evaluate_step(kind, source, weights, capture)
                 )
             )
         return steps

@@ -1,5 +1,6 @@
 """What `roguesim reproduce` makes: the datasets (as `generate` options), every weights file's
-training settings and split, and the online check's length and seed."""
+training settings and split (the paper/horizon networks and the sequence MNN), and the online
+check's length and seed."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
+from roguesim.predictor.seqmnn import FitSettings
+from roguesim.predictor.seqtrain import SeqSettings
 from roguesim.predictor.train import TrainSettings
 
 # Datasets: name -> `generate` options (GenerateSettings via settings_from_options).
@@ -136,6 +139,50 @@ WEIGHTS: tuple[WeightsSpec, ...] = (
         0.2,
         "ngsim-paper",
         "the paper network, project schedule, vehicle-level split",
+    ),
+)
+
+# The sequence MNN (`train --model mnn`), as the packaged synthetic-seq and ngsim-seq were trained:
+# hidden 64 or 128 and 6 modes, chosen by the validation loss; Adam, at most 40 epochs and 900 s a fit.
+SEQ_TRAIN = SeqSettings(
+    hidden=(64, 128), modes=(6,), fit=FitSettings(max_epochs=40, max_seconds=900.0, seed=0)
+)
+# --quick: one small network, two epochs (the chain runs end to end, the numbers mean nothing).
+QUICK_SEQ_TRAIN = SeqSettings(
+    hidden=(8,), modes=(2,), fit=FitSettings(max_epochs=2, max_seconds=60.0, seed=0)
+)
+
+
+@dataclass(frozen=True)
+class SeqWeightsSpec:
+    """One sequence-MNN weights file to train (`train --model mnn`): name, source, settings, split."""
+
+    name: str
+    source: str  # a dataset name, or "ngsim"
+    settings: SeqSettings
+    test_fraction: float
+    packaged: str | None = None
+    description: str = ""
+    split: str = "vehicle"
+
+
+SEQ_WEIGHTS: tuple[SeqWeightsSpec, ...] = (
+    SeqWeightsSpec(
+        "synthetic-seq",
+        "large",
+        SEQ_TRAIN,
+        0.0,
+        "synthetic-seq",
+        "the sequence MNN (neighbours, K modes with a spread) on the large synthetic set",
+    ),
+    SeqWeightsSpec(
+        "ngsim-seq",
+        "ngsim",
+        SEQ_TRAIN,
+        0.25,
+        "ngsim-seq",
+        "the sequence MNN on NGSIM, split by recording window",
+        split="window",
     ),
 )
 

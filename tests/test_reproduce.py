@@ -11,6 +11,7 @@ from roguesim import reproduce as rp
 from roguesim.cli import main
 from roguesim.errors import RoguesimError
 from roguesim.predictor import load_weights
+from roguesim.predictor.weights_io import load_model
 
 HEADER = (
     "Vehicle_ID,Frame_ID,Total_Frames,Global_Time,Local_X,Local_Y,Global_X,Global_Y,"
@@ -54,7 +55,17 @@ def quick_run(tmp_path_factory):
 def test_quick_chain_writes_every_table_figure_and_weights(quick_run):
     out, _, results, lines = quick_run
     specs = [w for w in rp.WEIGHTS if w.split != "window"]  # --quick: no recording-window split
-    assert set(results["evaluations"]) == {w.name for w in specs}
+    seq = [w for w in rp.SEQ_WEIGHTS if w.split != "window"]
+    assert [w.name for w in seq] == ["synthetic-seq"]
+    assert set(results["evaluations"]) == {w.name for w in specs} | {"synthetic-seq"}
+    model = load_model(out / "weights" / "synthetic-seq.npz")
+    assert model.kind == "seq" and model.hidden_size == 8 and model.modes == 2  # --quick's settings
+    ev = results["evaluations"]["synthetic-seq"]
+    assert ev["windows"] > 0 and ev["subset"] == "every track" and ev["predictors"]["mnn"]["modes"] == 2
+    assert {"mnn", "cv", "ridge"} <= set(ev["predictors"])
+    assert np.all(np.isfinite(ev["predictors"]["mnn"]["rmse"])) and len(ev["predictors"]["mnn"]["nll"]) == 5
+    assert results["online"]["synthetic-seq"]["count"][0] > 0  # run live in the env
+    assert any("--model mnn" in step["command"] for step in results["steps"])
     for spec in specs:
         name = spec.name
         params = load_weights(out / "weights" / f"{name}.npz")
@@ -127,36 +138,54 @@ def test_packaged_weights_match_the_documented_commands():
         assert split["test_fraction"] == spec.test_fraction
         source = params.provenance["sources"][0]
         assert source["name"] == ("us101-dev.csv" if spec.source == "ngsim" else spec.source)
+    for seq in rp.SEQ_WEIGHTS:
+        model = load_model(seq.packaged)
+        recorded = model.settings
+        assert recorded["hidden"] == list(seq.settings.hidden) and recorded["modes"] == list(
+            seq.settings.modes
+        )
+        assert recorded["fit"] == {k: v for k, v in dataclasses.asdict(seq.settings.fit).items()}
+        for name in ("knot_s", "seq_dt", "train_stride_s", "val_fraction"):
+            assert recorded[name] == getattr(seq.settings, name), (seq.name, name)
+        split = model.provenance["split"]
+        assert split["test_fraction"] == seq.test_fraction and split["unit"] == seq.split
+        source = model.provenance["sources"][0]
+        assert source["name"] == ("us101-dev.csv" if seq.source == "ngsim" else seq.source)
 
 
 def test_step_commands_rebuild_the_step_settings():
     """Each train step's shown command parses (with the train CLI) back to the settings it runs."""
     import argparse
 
-    from roguesim.commands.train import add_parser, settings_from_args
+    from roguesim.commands.train import add_parser, seq_settings_from_args, settings_from_args
 
     sub = argparse.ArgumentParser().add_subparsers()
     add_parser(sub)
     parser = sub.choices["train"]
     plan = rp.Plan("/tmp/out", quick=False, ngsim="us101.csv")
     trains = [s for s in plan.steps if s.argv[0] == "train"]
-    assert len(trains) == len(rp.WEIGHTS)
+    assert len(trains) == len(rp.WEIGHTS) + len(rp.SEQ_WEIGHTS)
     assert any("--split" in s.argv and "window" in s.argv for s in trains)
     for step, spec in zip(trains, rp.WEIGHTS):
         args = parser.parse_args(list(step.argv[1:]))
         assert settings_from_args(args) == spec.settings, spec.name
         assert args.test_fraction == spec.test_fraction and args.split == spec.split
+    for step, seq in zip(trains[len(rp.WEIGHTS) :], rp.SEQ_WEIGHTS):
+        args = parser.parse_args(list(step.argv[1:]))
+        assert args.model == "mnn" and seq_settings_from_args(args) == seq.settings, seq.name
+        assert args.test_fraction == seq.test_fraction and args.split == seq.split
 
 
 def test_dry_run_lists_commands_and_bad_ngsim_path_is_one_line(tmp_path, capsys):
     assert main(["reproduce", "--out", str(tmp_path / "r"), "--dry-run", "--ngsim", "us101.csv"]) == 0
     commands = capsys.readouterr().out.splitlines()
     assert commands[0].startswith("roguesim generate") and "--episodes 16" in commands[1]
-    assert sum(c.startswith("roguesim train") for c in commands) == len(rp.WEIGHTS)
+    n_weights = len(rp.WEIGHTS) + len(rp.SEQ_WEIGHTS)
+    assert sum(c.startswith("roguesim train") for c in commands) == n_weights
     assert main(["reproduce", "--out", str(tmp_path / "r"), "--dry-run"]) == 0  # no NGSIM file given
     commands = capsys.readouterr().out.splitlines()
-    n_ngsim = sum(w.source == "ngsim" for w in rp.WEIGHTS)
-    assert sum(c.startswith("roguesim train") for c in commands) == len(rp.WEIGHTS) - n_ngsim
+    n_ngsim = sum(w.source == "ngsim" for w in (*rp.WEIGHTS, *rp.SEQ_WEIGHTS))
+    assert sum(c.startswith("roguesim train") for c in commands) == n_weights - n_ngsim
     assert not any("--ngsim" in c for c in commands)
     assert not (tmp_path / "r").exists()
     code = main(
@@ -164,6 +193,20 @@ def test_dry_run_lists_commands_and_bad_ngsim_path_is_one_line(tmp_path, capsys)
     )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "missing.csv does not exist" in err[0]
+
+
+def test_only_retrains_the_sequence_weights_and_their_datasets(tmp_path, capsys):
+    argv = ["reproduce", "--out", str(tmp_path / "r"), "--dry-run", "--ngsim", "us101.csv"]
+    assert main([*argv, "--only", "synthetic-seq,ngsim-seq"]) == 0
+    commands = capsys.readouterr().out.splitlines()
+    assert [c.split()[1] for c in commands] == ["generate"] * 2 + ["train"] * 2 + ["evaluate"] * 2
+    assert "data/large" in commands[0] and "data/heldout" in commands[1]  # the paper preset is not needed
+    assert all("--model mnn" in c for c in commands[2:4]) and "--split window" in commands[3]
+    assert main([*argv, "--only", "ngsim-seq"]) == 0  # NGSIM only: nothing to generate
+    assert [c.split()[1] for c in capsys.readouterr().out.splitlines()] == ["train", "evaluate"]
+    assert main([*argv, "--only", "synthetic-sq"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no weights named 'synthetic-sq'" in err[0]
 
 
 def test_targets_flags_ratio_and_every_horizon():

@@ -13,7 +13,8 @@ def add_parser(subparsers) -> None:
         help="regenerate datasets, weights and results tables from scratch",
         description="Run the documented chain: generate the paper, large and held-out datasets, "
         "train every weights file (synthetic default, paper preset with both "
-        "schedules, NGSIM), evaluate each on held-out data against the baselines, "
+        "schedules, NGSIM, the sequence MNN's synthetic-seq and ngsim-seq), evaluate "
+        "each on held-out data against the baselines, "
         "check the live look-ahead in the env, write results.md/results.json and "
         "compare the reproduced weights with the packaged ones. Prints progress and "
         "the total time.",
@@ -39,6 +40,13 @@ def add_parser(subparsers) -> None:
         help="NGSIM trajectory CSV for the NGSIM weights and table (without it they are skipped)",
     )
     p.add_argument("--no-ngsim", action="store_true", help="skip the NGSIM weights and table (the default)")
+    p.add_argument(
+        "--only",
+        default=None,
+        metavar="NAME,NAME",
+        help="train and evaluate only these weights (e.g. synthetic-seq,ngsim-seq: the sequence MNN "
+        "retrained on today's traffic), generating only the datasets they read",
+    )
     p.add_argument("--no-online", action="store_true", help="skip the live check in the env")
     p.add_argument("--dry-run", action="store_true", help="print the commands and stop")
     p.add_argument("--progress", action="store_true", help="show the sub-commands' progress bars")
@@ -52,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     from roguesim.reproduce import Plan, reproduce
 
     ngsim = None if args.no_ngsim else args.ngsim
+    only = None if args.only is None else tuple(n.strip() for n in args.only.split(",") if n.strip())
     if args.dry_run:
         plan = Plan(
             Path(args.out),
@@ -59,6 +68,7 @@ def run(args: argparse.Namespace) -> int:
             workers=args.workers,
             ngsim=None if ngsim is None else Path(ngsim),
             progress=args.progress,
+            only=only,
         )
         for step in plan.steps:
             print(step.command)
@@ -70,6 +80,7 @@ def run(args: argparse.Namespace) -> int:
         ngsim=ngsim,
         online=not args.no_online,
         progress=args.progress,
+        only=only,
     )
     sys.stdout.write((Path(results["out"]) / "results.md").read_text(encoding="utf-8"))
     return 0

@@ -6,7 +6,6 @@ import argparse
 import sys
 from typing import Any
 
-from roguesim.errors import RoguesimError
 from roguesim.track_sources import (
     NGSIM_MIN_DURATION,
     add_track_source_arguments,
@@ -156,33 +155,17 @@ def seq_settings_from_args(args: argparse.Namespace):
 
 def run_seq(args: argparse.Namespace) -> int:
     """`train --model mnn`: split, train the sequence MNN with its references, save (format 3)."""
-    from roguesim.predictor.protocol import split_tracks, track_fingerprint
-    from roguesim.predictor.seqtrain import train_seq
+    from roguesim.predictor.seqtrain import train_seq_split
     from roguesim.predictor.weights_io import save_model
 
     settings = seq_settings_from_args(args)
     recording, sources = load_recording(args)
-    seed = int(args.seed or 0)
-    train, test = split_tracks(recording.tracks, args.split, args.test_fraction, seed)
-    if not train:
-        raise RoguesimError(f"test fraction {args.test_fraction:g} leaves no training vehicle")
-    provenance = {
-        "sources": sources,
-        "split": {
-            "unit": args.split,
-            "test_fraction": float(args.test_fraction),
-            "seed": seed,
-            "n_train_vehicles": len({t.vehicle for t in train}),
-            "n_test_vehicles": len({t.vehicle for t in test}),
-        },
-        "train_vehicles": sorted({t.vehicle for t in train}),
-        "test_vehicles": sorted({t.vehicle for t in test}),
-        "train_fingerprints": sorted({track_fingerprint(t) for t in train}),
-    }
     echo = (lambda s: None) if args.no_progress else (lambda s: print(s, file=sys.stderr, flush=True))
-    model = train_seq(recording, train, settings, provenance=provenance, echo=echo)
+    model = train_seq_split(
+        recording, sources, settings, args.split, args.test_fraction, int(args.seed or 0), echo=echo
+    )
     path = save_model(model, args.out)
-    chosen, split = model.settings["chosen"], provenance["split"]
+    chosen, split = model.settings["chosen"], model.provenance["split"]
     print(
         f"wrote {path}: sequence MNN, hidden {chosen['hidden']}, {chosen['modes']} modes, "
         f"{model.settings['seconds']:.1f} s of training on {split['n_train_vehicles']} vehicles "
