@@ -6,9 +6,9 @@
 The default scenario (80 normal + 20 rogue vehicles, ego on autopilot, 20 Hz); the time of the
 online predictor's `update` (reading the traffic, the look-ahead of every rogue, live accuracy),
 CPU time of the calling thread (on a shared machine wall time mostly measures the other jobs;
-the env runs BLAS on this one thread), after 80 warm-up steps that make every rogue ready. The variants run interleaved,
-`--repeats` times each (same seed); per variant the repeat with the lowest median is shown, with
-its mean, and the ratio of medians to the first variant.
+the env runs BLAS on this one thread), after 80 warm-up steps that make every rogue ready. The
+variants run interleaved, `--repeats` times each (same seed); per variant the repeat with the
+lowest median is shown, with its mean, and the ratio of medians to the first variant.
 """
 
 from __future__ import annotations
