@@ -31,6 +31,7 @@ from roguesim.envs.road_kinematics import traffic_frame
 from roguesim.predictor.features import HIGHWAY_ROAD
 from roguesim.predictor.seqmnn import SeqMNN
 from roguesim.predictor.seqonline import SeqLookahead
+from roguesim.predictor.slot_kernel import assign_slots
 
 __all__ = ["SeqOnlinePredictor"]
 
@@ -44,6 +45,7 @@ class SeqOnlinePredictor(AccuracyReports):
     # Per-slot arrays (grown by _allocate): vehicle id, last observed position, and the ring of
     # parked predictions with the step each was issued at.
     _slot_id: np.ndarray
+    _seen: np.ndarray
     _last: np.ndarray
     _issued: np.ndarray
     _pending: np.ndarray
@@ -101,6 +103,7 @@ class SeqOnlinePredictor(AccuracyReports):
         old, J, R = self._capacity, len(self.horizons_s), self._ring
         specs = {
             "_slot_id": ((), -1, np.int64),
+            "_seen": ((), _NEVER, np.int64),  # the step each slot's vehicle was last seen
             "_last": ((2,), 0.0, np.float64),
             "_issued": ((R,), _NEVER, np.int64),
             "_pending": ((R, J, 2, 2), 0.0, np.float64),  # (ring, horizon, [MNN, CV], xy)
@@ -172,23 +175,15 @@ class SeqOnlinePredictor(AccuracyReports):
         return self.current
 
     def _assign_slots(self, ids: np.ndarray) -> np.ndarray:
-        """Slot of each id (vectorised): ids gone from the road free theirs, new ids take free ones."""
-        gone = (self._slot_id >= 0) & ~np.isin(self._slot_id, ids)
-        self._slot_id[gone] = -1
-        self._issued[gone] = _NEVER
-        order = np.argsort(self._slot_id, kind="stable")
-        known = self._slot_id[order]
-        j = np.clip(np.searchsorted(known, ids), 0, len(known) - 1)
-        has = known[j] == ids
-        rows = np.where(has, order[j], -1)
-        new = np.flatnonzero(~has)
-        free = np.flatnonzero(self._slot_id < 0)
-        if len(free) < len(new):
-            self._allocate(max(2 * self._capacity, self._capacity + len(new)))
-            free = np.flatnonzero(self._slot_id < 0)
-        rows[new] = free[: len(new)]
-        self._slot_id[rows[new]] = ids[new]
-        self._issued[rows[new]] = _NEVER
+        """Slot of each id (one compiled pass): ids gone from the road free theirs, new ids take free ones."""
+        rows, new = assign_slots(
+            lambda: (self._slot_id, self._seen),
+            lambda k: self._allocate(max(2 * self._capacity, self._capacity + k)),
+            self._step + 1,
+            0,
+            ids,
+        )
+        self._issued[rows[new]] = _NEVER  # a reused slot's parked predictions were another vehicle's
         return rows
 
     @property

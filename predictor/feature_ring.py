@@ -13,6 +13,7 @@ import numpy as np
 
 from roguesim.predictor.features import FRAME_FEATURES, FeatureConfig, Frame
 from roguesim.predictor.frame_kernel import frame_features_compiled
+from roguesim.predictor.slot_kernel import assign_slots
 
 
 class FeatureRing:
@@ -73,22 +74,20 @@ class FeatureRing:
         rows = np.arange(len(frame.x)) if rows is None else np.asarray(rows, np.int64)
         feats = frame_features_compiled(frame, rows, self.config.road)
         ids = frame.vehicle[rows]
-        # Slots of vehicles absent for a whole ring hold nothing the ring still reads: free them.
-        self._slot_id[self._seen <= self._frames - self.capacity] = -1
-        slot = self._lookup(ids)
-        new = np.flatnonzero(slot < 0)
-        free = np.flatnonzero(self._slot_id < 0)
-        if len(free) < len(new):
-            self._grow(max(2 * self._slots, self._slots + len(new)))
-            free = np.flatnonzero(self._slot_id < 0)
-        slot[new] = free[: len(new)]
-        self._slot_id[slot[new]] = ids[new]
+        # Slots of vehicles absent for a whole ring hold nothing the ring still reads: freed.
+        slot, is_new = assign_slots(
+            lambda: (self._slot_id, self._seen),
+            lambda k: self._grow(max(2 * self._slots, self._slots + k)),
+            self._frames,
+            self.capacity - 1,
+            ids,
+        )
+        new = np.flatnonzero(is_new)
         self._present[:, slot[new]] = False  # a reused slot forgets its former vehicle
         head = self._frames % self.capacity
         self._present[head] = False
         self._present[head, slot] = True
         self._feats[head, slot] = feats
-        self._seen[slot] = self._frames
         self._frames += 1
         self._pushed = (ids, slot)
         return feats

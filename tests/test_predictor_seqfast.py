@@ -155,3 +155,46 @@ def test_ring_reuses_slots_and_forgets_vehicles_that_left():
             else:
                 assert not seq[k].any()
     assert ring.ring.shape[1] <= 32  # slots grow with the vehicles at once (~13), not with all 60 ids
+
+
+class _Tables:
+    """An owner of slot tables, as FeatureRing and SeqOnlinePredictor are."""
+
+    def __init__(self) -> None:
+        self.id, self.seen = np.full(2, -1, np.int64), np.zeros(2, np.int64)
+
+    def get(self) -> tuple[np.ndarray, np.ndarray]:
+        return self.id, self.seen
+
+    def grow(self, k: int) -> None:
+        extra = max(2, k)
+        self.id = np.concatenate([self.id, np.full(extra, -1, np.int64)])
+        self.seen = np.concatenate([self.seen, np.zeros(extra, np.int64)])
+
+
+@pytest.mark.parametrize("keep", [0, 3])
+def test_slot_assignment_frees_after_keep_frames_and_grows(keep):
+    from roguesim.predictor.slot_kernel import assign_slots
+
+    tables = _Tables()
+    held: dict[int, int] = {}  # the expected id -> slot
+    last: dict[int, int] = {}
+    rng = np.random.default_rng(keep)
+    for now in range(60):
+        ids = rng.choice(12, size=int(rng.integers(0, 7)), replace=False)
+        slots, new = assign_slots(tables.get, tables.grow, now, keep, ids)
+        for vid in list(held):  # the reference: free what was not seen for more than keep frames
+            if vid not in ids and last[vid] < now - keep:
+                del held[vid]
+        taken = set(held.values())
+        for k, vid in enumerate(ids.tolist()):
+            if vid in held:
+                assert slots[k] == held[vid] and not new[k]
+            else:
+                free = min(s for s in range(len(tables.id)) if s not in taken)
+                assert slots[k] == free and new[k]
+                held[vid] = free
+                taken.add(free)
+            last[vid] = now
+        assert {int(v) for v in tables.id if v >= 0} == set(held)
+    assert len(tables.id) <= 16  # grown with the ids held at once (at most 12), not with all those seen
