@@ -2,7 +2,7 @@
 
 `SeqInference(model, steps).predict_into(...)` gives what `SeqMNN.predict` gives (the NumPy
 reference, the training model's own `seqmnn.forward`; tests/test_predictor_seqfast.py checks
-them equal to 1e-9) for a batch of windows, in three compiled passes and two BLAS products on
+them equal to 1e-9) for a batch of windows, in four compiled passes and two BLAS products on
 buffers allocated once:
 
 1. normalise the sequences and run the input memory neurons: x and v_i rows (n T, F);
