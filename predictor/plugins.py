@@ -10,6 +10,8 @@ See docs/predictor.md, "Your own predictor".
 from __future__ import annotations
 
 import importlib
+import os
+import sys
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -73,7 +75,7 @@ def load_predictor(spec: str) -> tuple[str, TrajectoryPredictor]:
             f"predictor {spec!r}: relative module names are not supported; give the full dotted name"
         )
     try:
-        module = importlib.import_module(module_name)
+        module = _import_from_here(module_name)
     except (Exception, SystemExit) as exc:  # any failure while importing the plug-in
         reason = _describe(exc)
         raise PredictorError(f"predictor {spec!r}: cannot import {module_name!r} ({reason})") from None
@@ -91,6 +93,20 @@ def load_predictor(spec: str) -> tuple[str, TrajectoryPredictor]:
     if not callable(getattr(obj, "predict", None)):
         raise PredictorError(f"predictor {spec!r}: has no callable predict(windows, steps) method")
     return attr, obj
+
+
+def _import_from_here(module_name: str) -> object:
+    """import_module, also finding modules in the working directory (as `python -m` would): a
+    console script's sys.path starts at its own folder, not where the user keeps my_models.py."""
+    here = os.getcwd()
+    added = here not in sys.path and "" not in sys.path
+    if added:
+        sys.path.append(here)  # last: an installed package of the same name still wins
+    try:
+        return importlib.import_module(module_name)
+    finally:
+        if added:
+            sys.path.remove(here)
 
 
 def load_predictors(specs: list[str]) -> dict[str, TrajectoryPredictor]:

@@ -124,3 +124,13 @@ def test_two_plugins_under_one_name_are_refused_not_scored_once(plugins):
     with pytest.raises(PredictorError, match="the name 'Good' is already taken by 'my_plugins:Good'"):
         load_predictors(["my_plugins:Good", "other_plugins:Good"])
     assert set(load_predictors(["my_plugins:Good", "my_plugins:good"])) == {"Good", "good"}
+
+
+def test_a_plugin_in_the_working_directory_is_found_as_python_m_would(tmp_path, monkeypatch):
+    import sys
+
+    (tmp_path / "here_models.py").write_text(PLUGINS)
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys, "path", [p for p in sys.path if p not in ("", str(tmp_path))])
+    name, obj = load_predictor("here_models:Good")
+    assert name == "Good" and str(tmp_path) not in sys.path  # found, and sys.path left as it was
