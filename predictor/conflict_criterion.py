@@ -32,6 +32,9 @@ LATERAL = 2.0  # [m] lateral distance below which two predicted vehicles share a
 # Risk at which a warning is raised by default (the env's "conflict_threshold"): the lowest on the
 # sequence MNN's recall / false-alarm curve within 30 false alarms a minute (docs/conflicts.md).
 DEFAULT_THRESHOLD = 0.45
+# [m/s^2] deceleration rate to avoid a crash above which a following pair counts as a conflict
+# (Archer 2005, "Indicators for traffic safety assessment and prediction", KTH; widely used since).
+DRAC_CRITICAL = 3.35
 
 
 def gap_and_ttc(
@@ -52,6 +55,25 @@ def gap_and_ttc(
     with np.errstate(divide="ignore", invalid="ignore"):
         ttc = np.where(closing > 0.01, np.maximum(gap, 0.0) / np.maximum(closing, 0.01), np.inf)
     return gap, ttc
+
+
+def drac(gap: np.ndarray, closing: np.ndarray) -> np.ndarray:
+    """Deceleration rate to avoid a crash [m/s^2]: closing^2 / (2 gap) while closing, 0 otherwise
+    (inf when the bodies already touch and still close). `closing` = follower speed - leader's."""
+    gap = np.asarray(gap, dtype=np.float64)
+    closing = np.asarray(closing, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rate = np.where(gap > 0, closing**2 / (2.0 * np.where(gap > 0, gap, 1.0)), np.inf)
+    return np.where(closing > 0.01, rate, 0.0)
+
+
+def pet(gap: np.ndarray, speed_follower: np.ndarray) -> np.ndarray:
+    """Post-encroachment time of a following pair [s]: from the leader's rear leaving a point to the
+    follower's front reaching it, at the follower's speed (gap / speed; inf when stopped)."""
+    gap = np.asarray(gap, dtype=np.float64)
+    v = np.asarray(speed_follower, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(v > 0.1, np.maximum(gap, 0.0) / np.maximum(v, 0.1), np.inf)
 
 
 def severity(

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from roguesim.predictor.conflict_criterion import TTC_MAX, gap_and_ttc
+from roguesim.predictor.conflict_criterion import DRAC_CRITICAL, TTC_MAX, drac, gap_and_ttc, pet
 
 NEAR_MISS_TTC = TTC_MAX  # [s] the conflict criterion's (predictor.conflict_criterion)
 FREE_FLOW_HEADWAY = 4.0  # [s]
@@ -107,6 +107,8 @@ class Leaders:
     gap: np.ndarray  # [m] bumper to bumper
     headway: np.ndarray  # [s] front to front
     ttc: np.ndarray  # [s], inf when not closing
+    drac: np.ndarray  # [m/s^2] deceleration rate to avoid a crash, 0 when not closing
+    pet: np.ndarray  # [s] post-encroachment time (gap / own speed), inf without a leader
 
 
 def leaders(t: Trajectories) -> Leaders:
@@ -127,7 +129,9 @@ def leaders(t: Trajectories) -> Leaders:
     ttc = np.where(has, ttc, np.inf)
     with np.errstate(divide="ignore", invalid="ignore"):
         headway = np.where(has & (t.speed > 0.1), (gap + t.length[lead]) / np.maximum(t.speed, 0.1), np.inf)
-    return Leaders(row=row, gap=gap, headway=headway, ttc=ttc)
+    rate = np.where(has, drac(gap, t.speed - t.speed[lead]), 0.0)
+    encroach = np.where(has, pet(gap, t.speed), np.inf)
+    return Leaders(row=row, gap=gap, headway=headway, ttc=ttc, drac=rate, pet=encroach)
 
 
 def free_flow(t: Trajectories, lead: Leaders) -> np.ndarray:
@@ -411,6 +415,25 @@ def _safety_metrics(t: Trajectories, g: _Groups, lead: Leaders, episodes: int) -
             "rogue": _group_rates(t, rogue, made)["per_vehicle_km"] if rogue.any() else float("nan"),
         },
         "crashes_per_episode": _per(float(crashes[road].sum()), episodes),
+        "surrogate": {
+            "normal": _surrogate(t, lead, road & normal),
+            "rogue": _surrogate(t, lead, rogue) if rogue.any() else None,
+        },
+    }
+
+
+def _surrogate(t: Trajectories, lead: Leaders, rows: np.ndarray) -> dict:
+    """Surrogate safety measures beside TTC over the following samples of `rows`: DRAC and PET."""
+    following = rows & (lead.row >= 0)
+    n = int(following.sum())
+    rate, encroach, ttc = lead.drac[following], lead.pet[following], lead.ttc[following]
+    return {
+        "following_samples": n,
+        "ttc_below_1.5s": _share(ttc < TTC_MAX) if n else float("nan"),
+        "drac_above_critical": _share(rate > DRAC_CRITICAL) if n else float("nan"),
+        "drac_p99": float(np.percentile(rate, 99)) if n else float("nan"),
+        "pet_below_1s": _share(encroach < 1.0) if n else float("nan"),
+        "pet_median": _median(encroach),
     }
 
 

@@ -82,6 +82,19 @@ def format_report(rep: dict, title: str, target_rows: list[TargetRow] | None = N
             f"{_f(v['near_misses_involved']['per_vehicle_km'], 3):>16}"
         )
     lines.append(f"  crashed vehicles per episode: {_f(rep['crashes_per_episode'], 3)}")
+    lines += [
+        "",
+        "surrogate safety measures while following (share of following samples)",
+        f"  {'drivers':>10} {'samples':>9} {'TTC<1.5s':>9} {'DRAC>3.35':>10} {'DRAC p99':>9} "
+        f"{'PET<1s':>8} {'PET median':>10}",
+    ]
+    for who, m in rep["surrogate"].items():
+        if m is not None:
+            lines.append(
+                f"  {who:>10} {m['following_samples']:9d} {_f(m['ttc_below_1.5s'], 4):>9} "
+                f"{_f(m['drac_above_critical'], 4):>10} {_f(m['drac_p99'], 2):>9} "
+                f"{_f(m['pet_below_1s'], 4):>8} {_f(m['pet_median'], 2):>10}"
+            )
     if rep["rogue"]:
         lines += ["", "rogue signatures"]
         for name, sig in rep["rogue"].items():

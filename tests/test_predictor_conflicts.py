@@ -261,3 +261,22 @@ def test_reliability_bins_risks_and_counts_the_warnings_followed_by_a_conflict()
         (0.95 + 1.0 + 0.97) / 3
     )
     assert table[1]["mean_risk"] is None and table[9]["bin"] == [0.9, 1.0]
+
+
+def test_drac_and_pet_of_known_following_pairs():
+    from roguesim.predictor.conflict_criterion import DRAC_CRITICAL, drac, pet
+
+    # 10 m gap, closing at 10 m/s: braking 5 m/s^2 relative to the leader just avoids the crash.
+    assert drac(np.array([10.0, 10.0, 0.0, 5.0]), np.array([10.0, -3.0, 2.0, 0.0])).tolist() == [
+        5.0,
+        0.0,  # opening: nothing to avoid
+        np.inf,  # touching and still closing
+        0.0,
+    ]
+    assert (
+        drac(np.array([20.0]), np.array([10.0]))[0]
+        < DRAC_CRITICAL
+        < drac(np.array([10.0]), np.array([10.0]))[0]
+    )
+    # 25 m behind the leader's rear at 25 m/s: the front reaches that point 1 s later.
+    assert pet(np.array([25.0, -1.0, 10.0]), np.array([25.0, 10.0, 0.0])).tolist() == [1.0, 0.0, np.inf]

@@ -110,3 +110,20 @@ def test_speeding_signature_uses_free_flow_samples_only():
     assert sp["free_flow_share_above_limit"] == 1.0
     assert sp["free_flow_mean_over_limit"] == pytest.approx(36.0 / 30.0)
     assert sp["heavy_speeders"] == 0
+
+
+def test_drac_and_pet_of_a_closing_follower_are_reported_beside_ttc():
+    # 10 m/s closing from a 30 m gap over 2.5 s: the gap shrinks from 30 to 6 m.
+    t = _traj(_pair(25, gap0=30.0, v_follow=25.0, v_lead=15.0))
+    lead = leaders(t)
+    follower = t.vehicle_id == 1
+    gap = lead.gap[follower]
+    np.testing.assert_allclose(lead.drac[follower], 10.0**2 / (2 * gap))
+    np.testing.assert_allclose(lead.pet[follower], gap / 25.0)
+    m = report(t)["surrogate"]["normal"]
+    assert m["following_samples"] == 25
+    # DRAC above 3.35 m/s^2 once the gap is under 100 / 6.7 = 14.9 m (samples with gap 14.0 .. 6.0).
+    assert m["drac_above_critical"] == pytest.approx(np.mean(gap < 100 / 6.7))
+    assert m["pet_below_1s"] == pytest.approx(np.mean(gap < 25.0))  # 1 s at 25 m/s
+    assert m["pet_median"] == pytest.approx(np.median(gap) / 25.0)
+    assert m["ttc_below_1.5s"] == pytest.approx(np.mean(gap / 10.0 < 1.5))
