@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from roguesim.errors import RoguesimError
-from roguesim.predictor.conflict_criterion import DEFAULT_THRESHOLD
+from roguesim.predictor.conflict_criterion import DEFAULT_THRESHOLD, DRAC_CRITICAL, drac, gap_and_ttc, pet
 from roguesim.predictor.conflict_scoring import (
     at_budgets,
     count_events,
@@ -103,6 +103,7 @@ class _Rows:
         self.a: list[np.ndarray] = []
         self.b: list[np.ndarray] = []
         self.v: list[np.ndarray] = []
+        self.measures: list[np.ndarray] = []  # real conflicts' (TTC, DRAC, PET) rows
 
     def add(self, t: float, a: np.ndarray, b: np.ndarray, value: np.ndarray | None = None) -> None:
         if len(a):
@@ -117,15 +118,25 @@ class _Rows:
         return tuple(np.concatenate(c) for c in (self.t, self.a, self.b, self.v))  # type: ignore[return-value]
 
 
-def _real_conflicts(snap, collisions: list[dict], settings: StudySettings) -> tuple[np.ndarray, np.ndarray]:
-    """(ids, ids) of the pairs involving a rogue in real conflict at this step."""
+def _real_conflicts(
+    snap, collisions: list[dict], settings: StudySettings, measures: list[np.ndarray]
+) -> tuple[np.ndarray, np.ndarray]:
+    """(ids, ids) of the pairs involving a rogue in real conflict at this step; their following
+    pairs' surrogate measures (TTC, DRAC, PET) are appended to `measures` as (c, 3) rows."""
     row_of = {int(v): k for k, v in enumerate(snap.vehicle_id.tolist())}
     leader = np.array([row_of.get(int(v), -1) for v in snap.leader_id.tolist()], dtype=np.int64)
-    f, lead, _ = following_conflicts(
+    f, lead, ttc = following_conflicts(
         snap.x, snap.speed, snap.length, leader, settings.gap_min, settings.ttc_max
     )
     rogue = snap.is_rogue[f] | snap.is_rogue[lead]
-    a, b = list(snap.vehicle_id[f[rogue]]), list(snap.vehicle_id[lead[rogue]])
+    f, lead, ttc = f[rogue], lead[rogue], ttc[rogue]
+    gap, _ = gap_and_ttc(
+        snap.x[f], snap.length[f], snap.speed[f], snap.x[lead], snap.length[lead], snap.speed[lead]
+    )
+    measures.append(
+        np.column_stack([ttc, drac(gap, snap.speed[f] - snap.speed[lead]), pet(gap, snap.speed[f])])
+    )
+    a, b = list(snap.vehicle_id[f]), list(snap.vehicle_id[lead])
     for record in collisions:
         other = int(record["other_id"])
         other_rogue = other in row_of and bool(snap.is_rogue[row_of[other]])
@@ -191,6 +202,7 @@ def run_conflict_study(settings: StudySettings, progress: Callable[[int, int], N
         "calibration": _rounded(reliability(real_t, real_a, real_b, m_t, m_a, m_b, m_risk)),
         "episodes": episode,
         "events": count_events(real_t, real_a, real_b),
+        "surrogate": _rounded(_surrogate(real.measures)),
         "minutes": round(minutes, 6),
         "seed": settings.seed,
         "settings": {
@@ -203,6 +215,22 @@ def run_conflict_study(settings: StudySettings, progress: Callable[[int, int], N
             "min_events": settings.min_events,
             "bootstrap": settings.bootstrap,
         },
+    }
+
+
+def _surrogate(measures: list[np.ndarray]) -> dict:
+    """TTC, DRAC and PET over the samples of the real following conflicts (crashes not included)."""
+    m = np.concatenate(measures) if measures else np.zeros((0, 3))
+    if not len(m):
+        return {"samples": 0}
+    ttc, rate, encroach = m.T
+    return {
+        "samples": int(len(m)),
+        "ttc_median": float(np.median(ttc)),
+        "drac_median": float(np.median(rate)),
+        "drac_above_critical": float(np.mean(rate > DRAC_CRITICAL)),
+        "pet_median": float(np.median(encroach)),
+        "pet_below_1s": float(np.mean(encroach < 1.0)),
     }
 
 
@@ -232,7 +260,7 @@ def _run_episode(settings: StudySettings, episode: int, real: _Rows, warn: dict[
             if len(snap) and int(snap.vehicle_id.max()) >= _ID_LIMIT:
                 raise RoguesimError(f"vehicle id {int(snap.vehicle_id.max())} too large to score")
             t = offset + float(info["time"])
-            real.add(t, *_real_conflicts(snap, info["collisions"], settings))
+            real.add(t, *_real_conflicts(snap, info["collisions"], settings, real.measures))
             op = env.online_predictor
             if op is None:
                 raise RoguesimError("the conflict study needs online prediction (config['prediction'])")
@@ -313,6 +341,14 @@ def format_study(result: dict) -> str:
         mean = "-" if b["mean_risk"] is None else f"{b['mean_risk']:.3f}"
         share = "-" if b["followed"] is None else f"{b['followed']:.3f}"
         lines.append(f"[{b['bin'][0]:.1f}, {b['bin'][1]:.1f}) {b['warnings']:>9} {mean:>8} {share:>8}")
+    m = result.get("surrogate") or {}
+    if m.get("samples"):
+        lines += [
+            "",
+            f"the real conflicts' samples ({m['samples']}): TTC median {m['ttc_median']:.2f} s, DRAC median "
+            f"{m['drac_median']:.2f} m/s2 ({_pct(m['drac_above_critical'])} above 3.35), PET median "
+            f"{m['pet_median']:.2f} s ({_pct(m['pet_below_1s'])} below 1 s)",
+        ]
     return "\n".join(lines)
 
 

@@ -51,6 +51,11 @@ def test_study_scores_both_predictors_on_the_same_events(study: dict) -> None:
     assert study["settings"]["weights"] == "synthetic-seq"
     text = format_study(study)
     assert "mnn curve (risk)" in text and "cv curve (time_to_conflict)" in text and "calibration" in text
+    m = study["surrogate"]  # PET and DRAC beside TTC, over the real following conflicts' samples
+    if m["samples"]:
+        assert 0 <= m["ttc_median"] < 1.5 or m["pet_median"] < 1.5  # in conflict: TTC or the gap is short
+        assert m["drac_median"] >= 0 and 0 <= m["drac_above_critical"] <= 1 and 0 <= m["pet_below_1s"] <= 1
+        assert "DRAC median" in text and "PET median" in text
 
 
 @pytest.mark.slow
