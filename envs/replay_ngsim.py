@@ -22,18 +22,11 @@ from roguesim.envs.config import MAX_LANES, VEHICLE_CLASSES
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.replay_source import Recording, check_recording, class_for
 from roguesim.predictor.errors import PredictorError
-from roguesim.predictor.ngsim import FEET, NGSIM_DT, TXT_COLUMNS, NGSIMRows, read_ngsim_rows
+from roguesim.predictor.ngsim import FEET, NGSIM_DT, PORTAL_COLUMNS, NGSIMRows, read_ngsim_rows
 
-# Every column of the public US-101 / I-80 trajectory files (matched case-insensitively).
-NGSIM_COLUMNS = TXT_COLUMNS + (
-    "O_Zone",
-    "D_Zone",
-    "Int_ID",
-    "Section_ID",
-    "Direction",
-    "Movement",
-    "Location",
-)
+# Every column of the public US-101 / I-80 trajectory files (the portal's 25, matched
+# case-insensitively; the headerless .txt files hold 18 of them, in TXT_COLUMNS' order).
+NGSIM_COLUMNS = PORTAL_COLUMNS
 DEFAULT_LANE_WIDTH = 12 * FEET  # [m] when the file holds a single lane
 
 
