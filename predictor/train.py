@@ -37,6 +37,11 @@ _CHUNK_UPDATES = 2_000_000
 MODELS = ("paper", "horizon", "mnn")  # mnn: the sequence MNN (predictor.seqmnn, seqtrain)
 
 
+# The paper network's compiled learning rule is straight-line code per hidden neuron
+# (predictor.learning): its compile time grows with the square of the size.
+MAX_UNROLLED_HIDDEN = 32
+
+
 def _opt(default, help: str, choices: tuple | None = None, **extra):
     """A settings field with the help text (and choices) the `train` CLI is built from."""
     meta = {"help": help, **extra}
@@ -144,6 +149,12 @@ class TrainSettings:
             ),
             ("init_scale", math.isfinite(self.init_scale) and self.init_scale > 0, "> 0"),
             ("backend", self.backend in ("numba", "numpy"), "'numba' or 'numpy'"),
+            (
+                "hidden",
+                not (self.model == "paper" and self.backend == "numba" and self.hidden > MAX_UNROLLED_HIDDEN),
+                f"at most {MAX_UNROLLED_HIDDEN} for the paper network's compiled rule (it is unrolled per "
+                f"hidden neuron: {self.hidden} would compile for minutes); use backend 'numpy' for more",
+            ),
             ("horizon_s", math.isfinite(self.horizon_s) and 0 < self.horizon_s <= 60, "in (0, 60] seconds"),
             (
                 "horizon_every_s",

@@ -233,3 +233,15 @@ def test_any_size_kernel_equals_its_reference_and_the_paper_rule():
     for a, b in zip(ref, jit):
         np.testing.assert_allclose(b, a, rtol=0, atol=1e-12)
     np.testing.assert_allclose(s_jit, s_ref, rtol=1e-11)
+
+
+def test_a_paper_network_too_wide_for_its_unrolled_kernel_is_refused_before_compiling():
+    from roguesim.predictor.train import MAX_UNROLLED_HIDDEN, TrainSettings
+
+    with pytest.raises(
+        PredictorError, match=r"setting hidden: 128, expected at most 32 .* use backend 'numpy'"
+    ):
+        TrainSettings(model="paper", hidden=128)
+    assert TrainSettings(model="paper", hidden=MAX_UNROLLED_HIDDEN).hidden == 32
+    assert TrainSettings(model="paper", hidden=128, backend="numpy").hidden == 128  # no unrolled kernel
+    assert TrainSettings(model="horizon", hidden=128).hidden == 128  # its kernel is not unrolled
