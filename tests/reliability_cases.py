@@ -280,6 +280,27 @@ CASES = [
         ("good.csv",),
     ),
     Case("unknown-command", ("frobnicate",), ("invalid choice: 'frobnicate'",)),
+    # stats: options of simulated episodes are refused with a file, not ignored; bounds named.
+    Case(
+        "stats-seed-with-ngsim",
+        ("stats", "--ngsim", "{d}/good.csv", "--seed", "3"),
+        ("--seed: only with --episodes",),
+    ),
+    Case(
+        "stats-rogues-off-with-ngsim",
+        ("stats", "--ngsim", "{d}/good.csv", "--rogues-off"),
+        ("--rogues-off: only with",),
+    ),
+    Case(
+        "stats-huge-episodes",
+        ("stats", "--episodes", "1000000000"),
+        ("--episodes 1000000000: expected 1..1000",),
+    ),
+    Case(
+        "stats-huge-duration",
+        ("stats", "--episodes", "1", "--duration", "1e9"),
+        ("expected a number of seconds in (0, 3600]",),
+    ),
 ]
 # Good input the loaders repair, with what they report.
 OK_CASES = [

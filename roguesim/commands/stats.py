@@ -28,8 +28,12 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     src.add_argument(
         "--episodes", type=int, metavar="N", help="simulate N default episodes (ego on autopilot)"
     )
-    p.add_argument("--seed", type=int, default=0, metavar="S", help="first episode seed with --episodes")
-    p.add_argument("--duration", type=float, default=60.0, metavar="S", help="episode length with --episodes")
+    p.add_argument(
+        "--seed", type=int, default=None, metavar="S", help="first episode seed with --episodes (0)"
+    )
+    p.add_argument(
+        "--duration", type=float, default=None, metavar="S", help="episode length with --episodes (60 s)"
+    )
     p.add_argument("--rogues-off", action="store_true", help="with --episodes: no rogue vehicles")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--plot", metavar="FILE.png", help="also draw speeds over time and headway histograms")
@@ -53,16 +57,31 @@ def run(args: argparse.Namespace) -> None:
         plot_report(rep, traj, args.plot)
 
 
+# Bounds on a simulated report: the trajectories are held in memory while it is measured.
+MAX_EPISODES = 1000
+MAX_DURATION = 3600.0  # [s]
+
+
 def _source(args: argparse.Namespace) -> tuple[Trajectories, dict, str]:
     """(trajectories, the simulator's extra counts, report title) of --episodes, --data or --ngsim."""
+    if args.episodes is None:
+        # Options of simulated episodes mean nothing for a dataset or a file: say so, not ignore them.
+        given = [f for f, v in (("--seed", args.seed), ("--duration", args.duration)) if v is not None]
+        given += ["--rogues-off"] if args.rogues_off else []
+        if given:
+            raise RoguesimError(f"{given[0]}: only with --episodes (a dataset or an NGSIM file has its own)")
     if args.episodes is not None:
         from roguesim.stopping_test import stopping_margins
         from roguesim.traffic_stats import simulate
 
-        if args.episodes < 1:
-            raise RoguesimError(f"--episodes {args.episodes}: expected at least 1")
-        if not args.duration > 0:
-            raise RoguesimError(f"--duration {args.duration}: expected a positive number of seconds")
+        args.seed = 0 if args.seed is None else args.seed
+        args.duration = 60.0 if args.duration is None else args.duration
+        if not 1 <= args.episodes <= MAX_EPISODES:
+            raise RoguesimError(f"--episodes {args.episodes}: expected 1..{MAX_EPISODES}")
+        if not 0 < args.duration <= MAX_DURATION:
+            raise RoguesimError(
+                f"--duration {args.duration:g}: expected a number of seconds in (0, {MAX_DURATION:g}]"
+            )
         traj, extra = simulate(args.episodes, args.seed, args.duration, rogues=not args.rogues_off)
         extra["stopping_min_margin"] = min(stopping_margins().values())
         title = (
