@@ -42,7 +42,8 @@ def build_items(base: Path) -> None:
     small = {"duration": 12.0, "rogues": 6, "normals": 20}
     generate_dataset(base / "DIR/large", GenerateSettings(episodes=2, seed=1, **small), progress=False)
     generate_dataset(base / "DIR/heldout", GenerateSettings(episodes=2, seed=2, **small), progress=False)
-    generate_dataset(base / "ngsim-src", GenerateSettings(episodes=2, seed=3, **small), progress=False)
+    # Four episodes: four recording windows, so a window split (test fraction 0.25) holds one out.
+    generate_dataset(base / "ngsim-src", GenerateSettings(episodes=4, seed=3, **small), progress=False)
     export_ngsim(base / "ngsim-src", base / "us101-dev.csv")
     # As the docs' own `generate --preset paper` runs scaled, so `--resume` on it matches.
     _cli("generate", "--out", "data/paper", "--preset", "paper", "--duration", "12", cwd=base)
