@@ -166,8 +166,11 @@ def split_by_window(
         span_of = [
             (starts[np.array(groups) == g].min(), stops[np.array(groups) == g].max()) for g in range(n)
         ]
-    n_test = min(max(int(round(float(test_fraction) * n)), 1), n - 1)
-    test_groups = set(np.random.default_rng(int(seed)).permutation(n)[:n_test].tolist())
+    # Only spans that hold tracks can be held out (equal time spans over separate recordings can
+    # be empty); with every span holding tracks this is the plain permutation of range(n).
+    present = np.array(sorted(set(int(g) for g in groups)))
+    n_test = min(max(int(round(float(test_fraction) * len(present))), 1), len(present) - 1)
+    test_groups = set(np.random.default_rng(int(seed)).permutation(present)[:n_test].tolist())
     test = [t for t, g in zip(tracks, groups) if g in test_groups]
     train = []
     for t, a, b, g in zip(tracks, starts, stops, groups):

@@ -239,5 +239,11 @@ def test_split_by_window_keeps_training_out_of_the_test_time_spans():
     hi = max(t.t0 + (len(t) - 1) * t.dt for t in test)
     assert test and train
     assert all(t.t0 + (len(t) - 1) * t.dt < lo or t.t0 > hi for t in train)
+    # Four separate recordings 10,000 s apart: cut into 5 equal spans, one of them empty; the held-out
+    # span is always one that holds tracks (it was drawn among all 5 and could be the empty one).
+    four = [_spans_track(f"w{w}:v{i}", w * 10_000.0 + i * 2.0) for w in range(4) for i in range(3)]
+    for seed in range(8):
+        train, test = split_by_window(four, 0.25, seed=seed)
+        assert len(test) == 3 and len(train) == 9, seed
     with pytest.raises(PredictorError, match="test fraction"):
         split_by_window(one, 0.0, seed=0)
