@@ -78,6 +78,29 @@ def train_with_split(
     """Split (seeded) by vehicle or recording window, train on the training side; provenance names
     both sides. The interaction-aware ridge is fitted on the same training tracks and stored."""
     settings = settings or TrainSettings(seed=seed)
+    train, test, provenance = split_with_provenance(tracks, split, test_fraction, seed, sources)
+    if settings.inputs_from == "cv":
+        from roguesim.predictor.context import CONTEXT_NAMES
+        from roguesim.predictor.selection import select_context
+
+        candidates = settings.context or CONTEXT_NAMES
+        chosen, trace = select_context(train, dataclasses.replace(settings, inputs_from="fixed"), candidates)
+        provenance["input_selection"] = {
+            "candidates": list(candidates),
+            "chosen": list(chosen),
+            "trace": trace,
+        }
+        settings = dataclasses.replace(settings, context=chosen)
+    params = train_mnn(train, settings, provenance=provenance, progress=progress)
+    ridge = reference_ridge(train)
+    return params.replace(references={"ridge": ridge}) if ridge is not None else params
+
+
+def split_with_provenance(
+    tracks: Sequence[Track], split: str, test_fraction: float, seed: int, sources: Sequence[dict]
+) -> tuple[list[Track], list[Track], dict]:
+    """`split_tracks`, refusing a split with no training vehicle, and the provenance every weights
+    file records of it (sources, split, vehicles on each side, training fingerprints)."""
     train, test = split_tracks(tracks, split, test_fraction, seed)
     if not train:
         raise PredictorError(f"test fraction {test_fraction:g} leaves no training vehicle")
@@ -94,21 +117,7 @@ def train_with_split(
         "test_vehicles": sorted({t.vehicle for t in test}),
         "train_fingerprints": sorted({track_fingerprint(t) for t in train}),
     }
-    if settings.inputs_from == "cv":
-        from roguesim.predictor.context import CONTEXT_NAMES
-        from roguesim.predictor.selection import select_context
-
-        candidates = settings.context or CONTEXT_NAMES
-        chosen, trace = select_context(train, dataclasses.replace(settings, inputs_from="fixed"), candidates)
-        provenance["input_selection"] = {
-            "candidates": list(candidates),
-            "chosen": list(chosen),
-            "trace": trace,
-        }
-        settings = dataclasses.replace(settings, context=chosen)
-    params = train_mnn(train, settings, provenance=provenance, progress=progress)
-    ridge = reference_ridge(train)
-    return params.replace(references={"ridge": ridge}) if ridge is not None else params
+    return list(train), list(test), provenance
 
 
 def track_fingerprint(track: Track) -> str:

@@ -224,24 +224,9 @@ def train_seq_split(
 ) -> SeqMNN:
     """What `roguesim train --model mnn` does: hold out `test_fraction` of the vehicles (or
     recording windows), train on the rest, record the split in the provenance."""
-    from roguesim.predictor.protocol import split_tracks, track_fingerprint
+    from roguesim.predictor.protocol import split_with_provenance
 
-    train, test = split_tracks(recording.tracks, split, test_fraction, seed)
-    if not train:
-        raise PredictorError(f"test fraction {test_fraction:g} leaves no training vehicle")
-    provenance = {
-        "sources": sources,
-        "split": {
-            "unit": split,
-            "test_fraction": float(test_fraction),
-            "seed": int(seed),
-            "n_train_vehicles": len({t.vehicle for t in train}),
-            "n_test_vehicles": len({t.vehicle for t in test}),
-        },
-        "train_vehicles": sorted({t.vehicle for t in train}),
-        "test_vehicles": sorted({t.vehicle for t in test}),
-        "train_fingerprints": sorted({track_fingerprint(t) for t in train}),
-    }
+    train, _, provenance = split_with_provenance(recording.tracks, split, test_fraction, seed, sources)
     return train_seq(recording, train, settings, provenance=provenance, echo=echo)
 
 
