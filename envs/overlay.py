@@ -228,13 +228,19 @@ def live_lookaheads(env: Any) -> list[tuple[int, np.ndarray]]:
 
 
 def quiet_headless_sdl() -> None:
-    """With no display at all, SDL's offscreen video driver: an off-screen frame needs no display,
-    and SDL otherwise probes for one and prints an XDG_RUNTIME_DIR error line. Not "dummy": under
-    it highway-env disables its viewers, and pixel observations (GrayscaleObservation) come out black."""
+    """With no display at all, SDL's dummy video driver: an off-screen frame needs none, and SDL
+    otherwise probes for one and prints an XDG_RUNTIME_DIR error line. highway-env disables its
+    viewers under it; `enable_offscreen` turns an off-screen one back on."""
     import os
 
     if not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-        os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+
+
+def enable_offscreen(viewer: Any) -> None:
+    """highway-env turns its viewer off under SDL_VIDEODRIVER=dummy, but an off-screen surface needs
+    no display: drawing it works headless."""
+    viewer.enabled = bool(viewer.offscreen) or viewer.enabled
 
 
 def render_rgb_array(env: Any) -> np.ndarray:
@@ -245,9 +251,7 @@ def render_rgb_array(env: Any) -> np.ndarray:
         from highway_env.envs.common.graphics import EnvViewer
 
         base.viewer = EnvViewer(base)
-        # highway-env turns its viewer off under SDL_VIDEODRIVER=dummy, but an off-screen surface
-        # needs no display: drawing it works headless.
-        base.viewer.enabled = bool(base.viewer.offscreen) or base.viewer.enabled
+        enable_offscreen(base.viewer)
     base.enable_auto_render = True
     viewer = base.viewer
     viewer.display()

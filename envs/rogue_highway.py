@@ -32,7 +32,7 @@ from roguesim.envs.drivers import HEAVY_MAX_SPEED, driver_row, is_heavy
 from roguesim.envs.errors import ConfigError
 from roguesim.envs.fast_observation import FastKinematicObservation
 from roguesim.envs.lanes import fast_straight_road_network
-from roguesim.envs.overlay import quiet_headless_sdl, render_rgb_array
+from roguesim.envs.overlay import enable_offscreen, quiet_headless_sdl, render_rgb_array
 from roguesim.envs.placement import (
     LIGHT_ONLY,
     START_HEADWAY,
@@ -139,6 +139,7 @@ class RogueHighwayEnv(HighwayEnv):
         previous = copy.deepcopy(self.config)
         self.config.clear()  # in place: whoever holds env.config sees the new one
         self.config.update(merged)
+        super().configure(None)  # the rest of highway-env's configure (offscreen_rendering's default)
         try:
             self.replay = replay_for(self.config, self.replay, self.sim_dt)  # a bad recording is refused here
         except ConfigError:
@@ -194,6 +195,9 @@ class RogueHighwayEnv(HighwayEnv):
             # ("Unknown observation type") or TypeError (unexpected keyword): name the key.
             key = "action" if "action" in str(exc).lower() else "observation"
             raise ConfigError(f"config key {key!r} = {self.config[key]!r}: {exc}") from None
+        viewer = getattr(self.observation_type, "viewer", None)  # type: ignore[has-type]  # Grayscale's
+        if viewer is not None:
+            enable_offscreen(viewer)  # else black frames under the dummy driver
         if type(self.observation_type) is KinematicObservation:  # type: ignore[has-type]
             self.observation_type = FastKinematicObservation(self, **self.config["observation"])
 

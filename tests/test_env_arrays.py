@@ -371,5 +371,14 @@ def test_grayscale_observation_is_drawn_headless_without_an_sdl_error_line():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert out.stdout.split() == ["(2,", "128,", "64)", out.stdout.split()[-1]]
-    assert int(out.stdout.split()[-1]) > 0  # drawn, not black (as under SDL's dummy driver)
+    assert int(out.stdout.split()[-1]) > 0  # drawn, not black (highway-env disables viewers under dummy)
     assert "XDG_RUNTIME_DIR" not in out.stderr and "error" not in out.stderr.lower()
+
+
+@pytest.mark.parametrize(("mode", "offscreen"), [("rgb_array", True), (None, True), ("human", False)])
+def test_highway_envs_own_configure_still_runs(mode, offscreen):
+    """configure() validates and merges, then lets highway-env finish (offscreen_rendering's default)."""
+    env = envs.RogueHighwayEnv(config={**BASE}, render_mode=mode)
+    assert env.config["offscreen_rendering"] is offscreen
+    env.configure({"duration": 5})
+    assert env.config["offscreen_rendering"] is offscreen and env.config["duration"] == 5
