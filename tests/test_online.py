@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import NGSIM_SAMPLE
 
 from roguesim import envs
 from roguesim.envs import online
@@ -16,7 +17,7 @@ from roguesim.envs.traffic_arrays import F, I
 from roguesim.predictor import MNNParams, load_weights, mnn_forecast, mnn_step, save_weights
 from roguesim.predictor.kernels import rollout_positions
 
-NGSIM_CSV = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
+NGSIM_CSV = NGSIM_SAMPLE  # beside the repository in development; tests using it skip without it
 
 
 def memory_params(dt: float = 0.05, seed: int = 3) -> MNNParams:

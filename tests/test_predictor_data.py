@@ -1,9 +1,8 @@
 """Track container, the NGSIM loader on small files the tests write, windows and the split."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
+from conftest import NGSIM_SAMPLE
 
 from roguesim.predictor import PredictorError, Track
 from roguesim.predictor.ngsim import FEET, load_ngsim
@@ -134,7 +133,7 @@ def test_loader_refuses_missing_empty_and_all_short(tmp_path):
 
 
 # The project's NGSIM dev sample lies beside the repository (never inside it); skipped elsewhere.
-DEV_SAMPLE = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
+DEV_SAMPLE = NGSIM_SAMPLE  # beside the repository in development; tests using it skip without it
 
 
 @pytest.mark.skipif(not DEV_SAMPLE.is_file(), reason="NGSIM dev sample not beside the repository")

@@ -6,10 +6,11 @@ import json
 from pathlib import Path
 
 import pytest
+from conftest import NGSIM_SAMPLE
 
 from roguesim.cli import main
 
-NGSIM_CSV = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
+NGSIM_CSV = NGSIM_SAMPLE  # beside the repository in development; tests using it skip without it
 
 
 @pytest.fixture(scope="module")

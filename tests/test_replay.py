@@ -9,6 +9,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from conftest import NGSIM_SAMPLE
 
 from roguesim import envs
 from roguesim.envs import ConfigError, RogueHighwayEnv
@@ -17,7 +18,7 @@ from roguesim.envs.replay_source import ArraySource
 from roguesim.envs.traffic_arrays import F, I
 from roguesim.predictor.ngsim import FEET
 
-SAMPLE = Path(__file__).resolve().parents[2] / "shared" / "data" / "ngsim-us101" / "us101-dev.csv"
+SAMPLE = NGSIM_SAMPLE  # beside the repository in development; tests using it skip without it
 LANE_FT = 12.0
 HEADER = (
     "Vehicle_ID",
