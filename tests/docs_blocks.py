@@ -159,11 +159,18 @@ _PYTHON_SCALING = (
 def _scale_shell_line(line: str) -> str:
     for pattern, repl in _SHELL_SCALING:
         line = pattern.sub(repl, line)  # type: ignore[arg-type]
-    if re.search(r"\broguesim reproduce\b", line) and "--dry-run" not in line and "--quick" not in line:
+    code = line.partition(" #")[0]  # the command, not its comment (which may name other commands)
+    command = re.match(r"\s*(?:\w+=\S+\s+)*roguesim (\w+)", code)
+    name = command.group(1) if command else None
+    # Simulating commands run 12 s episodes unless the page gives a duration (the default is 60 s).
+    simulates = name in ("generate", "conflicts") or (name == "stats" and "--episodes" in code)
+    if simulates and "--duration" not in code:
+        line = _append(line, "--duration 12")
+    if name == "reproduce" and "--dry-run" not in code and "--quick" not in code:
         line = line.replace("roguesim reproduce", "roguesim reproduce --quick", 1)
-    if re.search(r"\broguesim train\b.*--model mnn", line) and "--max-seconds" not in line:
+    if name == "train" and "--model mnn" in code and "--max-seconds" not in code:
         line = _append(line, "--hidden-choices 8 --modes 2 --max-seconds 5")
-    elif re.search(r"\broguesim train\b", line) and "--epochs" not in line:
+    elif name == "train" and "--epochs" not in code:
         line = _append(line, "--epochs 2")
     return line
 

@@ -24,7 +24,7 @@ def test_long_runs_are_scaled_down_and_short_ones_kept(monkeypatch):
         "roguesim generate --out data/paper --preset paper\n"
     )
     assert scaled(shell).split("\n") == [
-        "roguesim generate --out d --episodes 2 --workers 2   # 200 episodes",
+        "roguesim generate --out d --episodes 2 --workers 2 --duration 12  # 200 episodes",
         "roguesim stats --episodes 1 --duration 12 --seed 9",
         "roguesim train --data DIR/large --out w.npz    --epochs 2 --hidden 6",
         "roguesim train --ngsim f.csv --out s.npz --model mnn --hidden-choices 8 --modes 2 --max-seconds 5"
